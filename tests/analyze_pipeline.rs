@@ -4,46 +4,21 @@
 //! run output says so, a snapshot of a small `analyze_summary`, and the
 //! ParaView export of the run.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
+use support::write;
 
-const BIN: &str = env!("CARGO_BIN_EXE_pbfsim");
+mod support;
 
-/// A 150-particle bed, a 100 µm line scan, 20 ms of heating.
+/// The small scene with 150 particles and 20 ms of heating after the scan.
 fn small_scene() -> String {
-    format!(
-        r#"stages = ["analyze"]
-[material]
-file = "{}/data/materials/pa12.toml"
-[pack]
-particle_count = 150
-box_x_mm = 0.3
-box_y_mm = 0.3
-[absorb]
-beam_radius_um = 60.0
-scan_start_mm = [0.1, 0.15]
-scan_end_mm = [0.2, 0.15]
-rays_per_position = 2000
-[heat]
-beam_radius_um = 60.0
-laser_power_w = 5.0
-dwell_time_s = 0.02
-output_interval_s = 0.002
-[analyze]
-track_half_width_um = 60.0
-track_bins = 10
-"#,
-        env!("CARGO_MANIFEST_DIR")
-    )
+    let tail = "[heat]\nbeam_radius_um = 60.0\nlaser_power_w = 5.0\ndwell_time_s = 0.02\noutput_interval_s = 0.002\n\
+                [analyze]\ntrack_half_width_um = 60.0\ntrack_bins = 10\n";
+    support::SmallScene { stages: &["analyze"], material_extra: "", particle_count: 150, tail }.text()
 }
 
 fn pbfsim(args: &[&str], threads: Option<&str>) -> Output {
-    let mut c = Command::new(BIN);
-    c.args(args);
-    if let Some(t) = threads {
-        c.env("RAYON_NUM_THREADS", t).env("POLARS_MAX_THREADS", t);
-    }
-    c.output().unwrap()
+    support::pbfsim_threads(args, threads)
 }
 
 fn ok(out: Output) -> String {
@@ -66,12 +41,6 @@ fn outputs(v: &[serde_json::Value]) -> Vec<(String, String, String)> {
         }
     }
     out
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 #[test]

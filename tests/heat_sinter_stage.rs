@@ -5,56 +5,21 @@
 //! outputs are bit-identical to the run without it; it is refused without
 //! `phase_change`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
 
-const BIN: &str = env!("CARGO_BIN_EXE_pbfsim");
+use std::path::Path;
+use support::{pbfsim, write, SmallScene};
+
 const DEFAULT_EFFECTS: &str = r#""contact_conduction", "gas_conduction", "radiation_loss", "convection_loss", "phase_change""#;
 
-fn material() -> String {
-    format!("{}/data/materials/pa12.toml", env!("CARGO_MANIFEST_DIR"))
-}
-
-/// The 200-particle bed of tests/heat_stage.rs, a short scan and dwell.
+/// The 200-particle small scene of tests/heat_stage.rs, with the short `[heat]`.
 fn scene(heat: &str) -> String {
-    format!(
-        r#"stages = ["heat"]
-[material]
-file = "{}"
-[pack]
-particle_count = 200
-box_x_mm = 0.3
-box_y_mm = 0.3
-[absorb]
-beam_radius_um = 60.0
-scan_start_mm = [0.1, 0.15]
-scan_end_mm = [0.2, 0.15]
-rays_per_position = 2000
-[heat]
-beam_radius_um = 60.0
-dwell_time_s = 0.05
-output_interval_s = 0.01
-{heat}
-"#,
-        material()
-    )
-}
-
-fn pbfsim(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
+    SmallScene { stages: &["heat"], material_extra: "", particle_count: 200, tail: &support::short_heat(heat) }.text()
 }
 
 fn run(dir: &Path, heat: &str, store: &Path) -> Vec<serde_json::Value> {
     let s = write(dir, "scene.toml", &scene(heat));
-    let out = pbfsim(&["run", s.to_str().unwrap(), "--store", store.to_str().unwrap(), "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    support::run_threads(&s, store, None)
 }
 
 fn stage<'a>(v: &'a [serde_json::Value], name: &str) -> &'a serde_json::Value {
@@ -62,9 +27,7 @@ fn stage<'a>(v: &'a [serde_json::Value], name: &str) -> &'a serde_json::Value {
 }
 
 fn rows(store: &Path, hash: &str) -> Vec<serde_json::Value> {
-    let out = pbfsim(&["show", hash, "--json", "--store", store.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    support::show_rows(store, hash)
 }
 
 #[test]

@@ -3,60 +3,22 @@
 //! behaviour (a `[heat]` change reruns only heat; a switched-off effect's
 //! parameters do not key), bad input, and a snapshot of the pair look-up.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
 
-const BIN: &str = env!("CARGO_BIN_EXE_pbfsim");
+use std::path::Path;
+use support::{material, write, SmallScene};
 
-fn material() -> String {
-    format!("{}/data/materials/pa12.toml", env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A 200-particle bed, a short scan and a short dwell; `heat` adds keys.
+/// The 200-particle small scene with the short `[heat]`; `heat` adds keys.
 fn scene(heat: &str, material_extra: &str) -> String {
-    format!(
-        r#"stages = ["heat"]
-[material]
-file = "{}"
-{material_extra}
-[pack]
-particle_count = 200
-box_x_mm = 0.3
-box_y_mm = 0.3
-[absorb]
-beam_radius_um = 60.0
-scan_start_mm = [0.1, 0.15]
-scan_end_mm = [0.2, 0.15]
-rays_per_position = 2000
-[heat]
-beam_radius_um = 60.0
-dwell_time_s = 0.05
-output_interval_s = 0.01
-{heat}
-"#,
-        material()
-    )
+    SmallScene { stages: &["heat"], material_extra, particle_count: 200, tail: &support::short_heat(heat) }.text()
 }
 
-fn pbfsim(args: &[&str], threads: Option<&str>) -> Output {
-    let mut c = Command::new(BIN);
-    c.args(args);
-    if let Some(t) = threads {
-        c.env("RAYON_NUM_THREADS", t);
-    }
-    c.output().unwrap()
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
+fn pbfsim(args: &[&str], threads: Option<&str>) -> std::process::Output {
+    support::pbfsim_threads(args, threads)
 }
 
 fn run(scene: &Path, store: &Path, threads: Option<&str>) -> Vec<serde_json::Value> {
-    let out = pbfsim(&["run", scene.to_str().unwrap(), "--store", store.to_str().unwrap(), "--json"], threads);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    support::run_threads(scene, store, threads)
 }
 
 fn status_of(v: &[serde_json::Value], stage: &str) -> String {
@@ -68,9 +30,7 @@ fn heat_outputs(v: &[serde_json::Value]) -> serde_json::Value {
 }
 
 fn rows(store: &Path, hash: &str) -> Vec<serde_json::Value> {
-    let out = pbfsim(&["show", hash, "--json", "--store", store.to_str().unwrap()], None);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    support::show_rows(store, hash)
 }
 
 #[test]

@@ -3,32 +3,15 @@
 //! artifacts, and bad input.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-const BIN: &str = env!("CARGO_BIN_EXE_pbfsim");
+mod support;
 
-fn material() -> String {
-    format!("{}/data/materials/pa12.toml", env!("CARGO_MANIFEST_DIR"))
-}
+use support::material;
 
-/// A 200-particle bed with a short absorb scan: about a second of work.
+/// The 200-particle small scene, stopping at absorb: about a second of work.
 fn small_scene() -> String {
-    format!(
-        r#"stages = ["absorb"]
-[material]
-file = "{}"
-[pack]
-particle_count = 200
-box_x_mm = 0.3
-box_y_mm = 0.3
-[absorb]
-beam_radius_um = 60.0
-scan_start_mm = [0.1, 0.15]
-scan_end_mm = [0.2, 0.15]
-rays_per_position = 2000
-"#,
-        material()
-    )
+    support::small_scene(&["absorb"])
 }
 
 struct Dir {
@@ -53,18 +36,11 @@ impl Dir {
 }
 
 fn pbfsim(args: &[&str], threads: Option<&str>) -> Output {
-    let mut c = Command::new(BIN);
-    c.args(args);
-    if let Some(t) = threads {
-        c.env("RAYON_NUM_THREADS", t);
-    }
-    c.output().unwrap()
+    support::pbfsim_threads(args, threads)
 }
 
 fn run(scene: &Path, store: &Path, threads: Option<&str>) -> Vec<serde_json::Value> {
-    let out = pbfsim(&["run", scene.to_str().unwrap(), "--store", store.to_str().unwrap(), "--json"], threads);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    support::run_threads(scene, store, threads)
 }
 
 fn statuses(v: &[serde_json::Value]) -> Vec<String> {

@@ -1,5 +1,5 @@
-//! Helpers shared by the reliability tests (crash, concurrency, bad input):
-//! the `pbfsim` binary, a small scene, JSON outcomes and `pbfsim verify`.
+//! Helpers shared by the integration tests: the `pbfsim` binary, the small
+//! scene, JSON outcomes and `pbfsim verify`.
 #![allow(dead_code)]
 
 use std::collections::BTreeMap;
@@ -19,16 +19,29 @@ pub fn pipeline_stages() -> Vec<&'static str> {
     pbfsim::stages::registry().iter().map(|s| s.name()).filter(|n| *n != "import").collect()
 }
 
-/// A 200-particle bed, a short absorb scan with few rays: about a second.
-/// `targets` are the stages the scene names.
-pub fn small_scene(targets: &[&str]) -> String {
-    let names: Vec<String> = targets.iter().map(|t| format!("\"{t}\"")).collect();
-    format!(
-        r#"stages = [{}]
+/// The small scene the pipeline tests share, piece by piece: a bed of
+/// `particle_count` particles in a 0.3 mm square box and a 100 µm absorb scan
+/// with few rays (about a second of work for 200 particles).
+pub struct SmallScene<'a> {
+    /// The stages the scene names.
+    pub stages: &'a [&'a str],
+    /// Lines added to `[material]` after its `file`.
+    pub material_extra: &'a str,
+    pub particle_count: usize,
+    /// Sections after `[pack]` and `[absorb]` (`[heat]`, `[analyze]`, ...).
+    pub tail: &'a str,
+}
+
+impl SmallScene<'_> {
+    pub fn text(&self) -> String {
+        let names: Vec<String> = self.stages.iter().map(|t| format!("\"{t}\"")).collect();
+        format!(
+            r#"stages = [{}]
 [material]
 file = "{}"
+{}
 [pack]
-particle_count = 200
+particle_count = {}
 box_x_mm = 0.3
 box_y_mm = 0.3
 [absorb]
@@ -36,10 +49,43 @@ beam_radius_um = 60.0
 scan_start_mm = [0.1, 0.15]
 scan_end_mm = [0.2, 0.15]
 rays_per_position = 2000
+{}
 "#,
-        names.join(", "),
-        material()
-    )
+            names.join(", "),
+            material(),
+            self.material_extra,
+            self.particle_count,
+            self.tail
+        )
+    }
+}
+
+/// The 200-particle small scene naming `targets`, nothing after `[absorb]`.
+pub fn small_scene(targets: &[&str]) -> String {
+    SmallScene { stages: targets, material_extra: "", particle_count: 200, tail: "" }.text()
+}
+
+/// The `[heat]` section of the heat tests: the absorb beam, a 50 ms dwell,
+/// frames every 10 ms, then `extra` keys.
+pub fn short_heat(extra: &str) -> String {
+    format!("[heat]\nbeam_radius_um = 60.0\ndwell_time_s = 0.05\noutput_interval_s = 0.01\n{extra}\n")
+}
+
+/// `pbfsim ARGS` with rayon and polars held to `threads` (their default when `None`).
+pub fn pbfsim_threads(args: &[&str], threads: Option<&str>) -> Output {
+    let mut c = Command::new(BIN);
+    c.args(args);
+    if let Some(t) = threads {
+        c.env("RAYON_NUM_THREADS", t).env("POLARS_MAX_THREADS", t);
+    }
+    c.output().unwrap()
+}
+
+/// Runs the scene with `--json` at `threads`; panics with stderr on failure.
+pub fn run_threads(scene: &Path, store: &Path, threads: Option<&str>) -> Vec<serde_json::Value> {
+    let out = pbfsim_threads(&["run", scene.to_str().unwrap(), "--store", store.to_str().unwrap(), "--json"], threads);
+    assert!(out.status.success(), "run failed: {}", String::from_utf8_lossy(&out.stderr));
+    parse_outcomes(&out)
 }
 
 pub fn pbfsim(args: &[&str]) -> Output {
@@ -59,6 +105,13 @@ pub fn parse_outcomes(out: &Output) -> Vec<serde_json::Value> {
 pub fn run(scene: &Path, store: &Path) -> Vec<serde_json::Value> {
     let out = pbfsim(&run_args(scene, store));
     assert!(out.status.success(), "run failed: {}", String::from_utf8_lossy(&out.stderr));
+    parse_outcomes(&out)
+}
+
+/// The rows of an artifact (`pbfsim show HASH --json`), one JSON object each.
+pub fn show_rows(store: &Path, hash: &str) -> Vec<serde_json::Value> {
+    let out = pbfsim_threads(&["show", hash, "--json", "--store", store.to_str().unwrap()], None);
+    assert!(out.status.success(), "show failed: {}", String::from_utf8_lossy(&out.stderr));
     parse_outcomes(&out)
 }
 
