@@ -63,6 +63,102 @@ pub(crate) struct Data {
     sweep: Vec<SensitivityRow>,
 }
 
+/// Leading-order loss `1 − R` of unpolarised light inside a weakly absorbing
+/// medium `m = n + iκ` totally reflected at its boundary with vacuum, at the
+/// internal angle `θ` beyond the critical angle (`n sinθ > 1`).
+///
+/// From the Fresnel coefficients in wavevector form (Born, M. & Wolf, E.,
+/// *Principles of Optics*, 7th ed., Cambridge University Press, 1999, §1.5.2
+/// and §1.5.4, doi:10.1017/CBO9781139644181), with the tangential wavenumber
+/// `n sinθ`, the evanescent vacuum wave `k_z,v = i b`, `b = √(n²sin²θ − 1)`,
+/// and `k_z,m = √(n²cos²θ − κ² + 2inκ) ≈ n cosθ + iκ/cosθ` to first order in
+/// `κ`: `r = (q − ib)/(q + ib)` with `q = k_z,m` (s) or `q = k_z,m/m²` (p), so
+/// `1 − |r|² = 4 b Im q / (Re q² + (Im q + b)²) ≈ 4 b Im q / (Re q² + b²)`:
+/// `1 − R_s ≈ 4κb / ((n² − 1) cosθ)`,
+/// `1 − R_p ≈ 4κb (1/cosθ − 2cosθ) / (cos²θ + n⁴sin²θ − n²)`,
+/// and the unpolarised loss is their mean. The neglected terms are of relative
+/// order `κ/(n cos²θ)`. A hand derivation, independent of the complex
+/// arithmetic of `optics::fresnel::reflectance_complex_out`.
+pub(crate) fn tir_loss_first_order(n: f64, kappa: f64, theta_rad: f64) -> (f64, f64) {
+    let (s, c) = (libm::sin(theta_rad), libm::cos(theta_rad));
+    let b = libm::sqrt((n * n * s * s - 1.0).max(0.0));
+    let loss_s = 4.0 * kappa * b / ((n * n - 1.0) * c);
+    let loss_p = 4.0 * kappa * b * (1.0 / c - 2.0 * c) / (c * c + n.powi(4) * s * s - n * n);
+    (loss_s, loss_p)
+}
+
+/// Expansion parameter of [`tir_loss_first_order`]: `κ/(n cos²θ)`.
+fn tir_expansion_parameter(n: f64, kappa: f64, theta_rad: f64) -> f64 {
+    let c = libm::cos(theta_rad);
+    kappa / (n * c * c)
+}
+
+/// Largest expansion parameter at which O2 compares.
+const TIR_EPS_MAX: f64 = 0.1;
+
+/// O2 tolerance on |relative error of 1 − R| in units of ε. The first
+/// neglected term of the s loss is −2δb/(n² − 1) with δ = κ/cosθ = ε n cosθ,
+/// and max over θ of 2n cosθ b/(n² − 1) is 1, so it is at most ε; the p term,
+/// 2|Im q| b/(Re q² + b²), is smaller at n = 1.5; the second-order remainder
+/// (≈ δ²/(n² − 1) ≤ 2ε² at n = 1.5, estimated, not bounded) is below 0.2 ε at ε ≤ 0.1.
+const TIR_TOL_OVER_EPS: f64 = 1.2;
+
+/// O2: the artifact's unpolarised `1 − R_out` beyond the critical angle
+/// against [`tir_loss_first_order`].
+struct TirComparison {
+    compared: usize,
+    skipped: usize,
+    /// Worst |relative deviation| / ε over the compared angles.
+    worst_over_eps: f64,
+    loss_min: f64,
+    loss_max: f64,
+    /// The compared angle nearest 50° [deg] and 1 − R there.
+    near_50_deg: f64,
+    loss_near_50: f64,
+    /// Largest R_p − 1 of the artifact over the compared angles, 0 if none.
+    rp_excess: f64,
+}
+
+fn tir_comparison(n: f64, kappa: f64, theta_c: f64, angles: &[f64], r_out: &[f64], r_p_out: &[f64]) -> TirComparison {
+    let mut t = TirComparison {
+        compared: 0,
+        skipped: 0,
+        worst_over_eps: 0.0,
+        loss_min: f64::INFINITY,
+        loss_max: 0.0,
+        near_50_deg: f64::NAN,
+        loss_near_50: f64::NAN,
+        rp_excess: 0.0,
+    };
+    let mut best_50 = f64::INFINITY;
+    for (i, &th) in angles.iter().enumerate() {
+        if th <= theta_c + 1e-9 {
+            continue;
+        }
+        let eps = tir_expansion_parameter(n, kappa, th);
+        if !(eps <= TIR_EPS_MAX) {
+            t.skipped += 1;
+            continue;
+        }
+        let (ls, lp) = tir_loss_first_order(n, kappa, th);
+        let first = 0.5 * (ls + lp);
+        let loss = 1.0 - r_out[i];
+        let dev = ((loss - first) / first).abs() / eps;
+        t.worst_over_eps = t.worst_over_eps.max(if dev.is_nan() { f64::INFINITY } else { dev });
+        t.loss_min = t.loss_min.min(loss);
+        t.loss_max = t.loss_max.max(loss);
+        t.rp_excess = t.rp_excess.max(r_p_out[i] - 1.0);
+        t.compared += 1;
+        let d50 = (th.to_degrees() - 50.0).abs();
+        if d50 < best_50 {
+            best_50 = d50;
+            t.near_50_deg = th.to_degrees();
+            t.loss_near_50 = loss;
+        }
+    }
+    t
+}
+
 impl Section for Optics {
     const CHAPTER: &'static str = "## 2. Optics (`optics`)\n\n";
     type Data = Data;
@@ -225,15 +321,17 @@ impl Section for Optics {
         let r0 = ((n - 1.0) * (n - 1.0) + kappa * kappa) / ((n + 1.0) * (n + 1.0) + kappa * kappa);
         let d0 = (cols[2][0] - r0).abs().max((cols[0][0] - cols[1][0]).abs());
         v.consistency("O1", "Fresnel artifact at normal incidence: R = ((n−1)²+κ²)/((n+1)²+κ²), R_s = R_p", format!("{d0:.1e}"), "≤ 1e-12", d0 <= 1e-12);
-        let beyond = || (0..ang.len()).filter(|&i| ang[i] > d.theta_c + 1e-9);
-        let tir_dev = beyond().map(|i| (cols[5][i] - 1.0).abs()).fold(0.0f64, f64::max);
-        let tir_n = beyond().count();
-        v.consistency(
+        let tir = tir_comparison(n, kappa, d.theta_c, ang, &cols[5], &cols[4]);
+        v.validation(
             "O2",
-            "total internal reflection: the `fresnel` artifact's R(PA12→air) is 1 beyond the critical angle (set so by the code)",
-            format!("max |R−1| = {tir_dev:.1e} over {tir_n} angles"),
-            "≤ 1e-6",
-            tir_n > 0 && tir_dev <= 1e-6,
+            "beyond the critical angle: 1 − R(PA12→air) of the `fresnel` artifact (complex index) against the first-order \
+             expansion in κ, 4κb/cosθ · [1/(n²−1) + (1/cosθ − 2cosθ)/(cos²θ + n⁴sin²θ − n²)]/2, b = √(n²sin²θ − 1)",
+            format!(
+                "worst |Δ(1−R)|/(1−R)₁ / ε = {:.2} over {} angles (1 − R = {:.2e} … {:.2e})",
+                tir.worst_over_eps, tir.compared, tir.loss_min, tir.loss_max
+            ),
+            "|Δ(1−R)|/(1−R)₁ ≤ 1.2 ε, ε = κ/(n cos²θ) (first neglected order ≤ ε, + second order), at every angle with ε ≤ 0.1",
+            tir.compared > 0 && tir.worst_over_eps <= TIR_TOL_OVER_EPS,
         );
         let last = d.curve[d.curve.len() - 1];
         v.validation(
@@ -317,6 +415,32 @@ impl Section for Optics {
             d.theta_c.to_degrees(),
             cols[2][0]
         ));
+        s.push_str(&format!(
+            "Beyond the critical angle the reflection from inside is total only for κ = 0: with κ = {kappa:.4e} the \
+             `fresnel` artifact (complex index, evanescent wave in air) gives 1 − R between {:.2e} and {:.2e} at the {} \
+             angles where the expansion holds ({:.4} at {:.0}°). O2 compares it with the first-order expansion of the \
+             complex Fresnel coefficients in κ, derived by hand (a different method from the artifact's complex \
+             arithmetic; the formula is in the summary and in `tir_loss_first_order`); the neglected terms are of \
+             relative order ε = κ/(n cos²θ), the expansion parameter of √(n²cos²θ − κ² + 2inκ), and the first \
+             neglected term is at most ε in relative size (for s: 2δb/(n² − 1) with δ = κ/cosθ, whose maximum over θ \
+             is ε; p is smaller), so the tolerance at each angle is 1.2 ε, the 0.2 ε for the second-order remainder \
+             (estimated, not bounded); the worst deviation is {:.2} ε, and a reflectance set to 1 would deviate by \
+             1/ε ≥ 10 ε. The {} angles nearer grazing incidence (ε > 0.1) are \
+             not compared: the expansion does not hold there. Largest R_p − 1 of the artifact over the compared angles: \
+             {:.1e} (R_p may exceed 1 just beyond the critical angle, where 1 − R_p changes sign with \
+             1/cosθ − 2cosθ); an inhomogeneous incident wave in an absorbing medium allows this (the \
+             incident and reflected Poynting fluxes interfere), and the unpolarised R stays below 1. The tracer \
+             uses the real-index Fresnel law (`optics::fresnel::reflectance`, R = 1 beyond the critical angle): the \
+             complex-index loss of its totally reflected rays is not modelled.\n\n",
+            tir.loss_min,
+            tir.loss_max,
+            tir.compared,
+            tir.loss_near_50,
+            tir.near_50_deg,
+            tir.worst_over_eps,
+            tir.skipped,
+            tir.rp_excess
+        ));
         let k = d.classes.len();
         let at = |a_target: f64, c: usize| {
             d.sweep
@@ -345,5 +469,61 @@ impl Section for Optics {
              at 10.6 µm); the α sweep shows the sensitivity."
         ));
         v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optics::complex::Complex;
+    use crate::optics::fresnel::{critical_angle_rad, reflectance_complex_out};
+
+    /// The hand expansion against the complex Fresnel coefficients: its
+    /// relative error is of order ε = κ/(n cos²θ), so it falls tenfold with κ
+    /// (a wrong first-order coefficient would leave an error that does not).
+    #[test]
+    fn first_order_tir_loss_matches_complex_fresnel_to_order_epsilon() {
+        for n in [1.3, 1.5, 2.0] {
+            let tc = critical_angle_rad(n, 1.0).unwrap();
+            for frac in [0.05, 0.3, 0.6] {
+                let th = tc + frac * (1.2 - tc);
+                // s and p apart (the unpolarised first-order loss changes
+                // sign near the critical angle for n ≳ 1.9); p is skipped
+                // where its first-order loss passes through zero.
+                let c = libm::cos(th);
+                let p_ok = (1.0 / c - 2.0 * c).abs() > 0.1;
+                let rel = |kappa: f64| {
+                    let (ls, lp) = tir_loss_first_order(n, kappa, th);
+                    let o = reflectance_complex_out(Complex::new(n, kappa), c);
+                    let es = ((1.0 - o.r_s - ls) / ls).abs();
+                    let ep = if p_ok { ((1.0 - o.r_p - lp) / lp).abs() } else { 0.0 };
+                    es.max(ep)
+                };
+                let eps = tir_expansion_parameter(n, 1e-3, th);
+                let (r1, r2) = (rel(1e-3), rel(1e-4));
+                assert!(r1 <= TIR_TOL_OVER_EPS * eps, "n {n} θ {th}: {r1} > 1.2 ε, ε = {eps}");
+                assert!(r2 < 0.2 * r1 + 1e-9, "n {n} θ {th}: error {r1} → {r2} does not fall with κ");
+            }
+        }
+    }
+
+    /// O2 fails on a reflectance set to 1 (the old check's premise).
+    #[test]
+    fn tir_comparison_rejects_total_reflection() {
+        let (n, kappa) = (1.5, 8e-3);
+        let tc = critical_angle_rad(n, 1.0).unwrap();
+        let angles: Vec<f64> = (0..=90).map(|d| (d as f64).to_radians()).collect();
+        let ones = vec![1.0; angles.len()];
+        assert!(tir_comparison(n, kappa, tc, &angles, &ones, &ones).worst_over_eps > TIR_TOL_OVER_EPS);
+        let m = Complex::new(n, kappa);
+        let (r, rp): (Vec<f64>, Vec<f64>) = angles
+            .iter()
+            .map(|&a| {
+                let o = reflectance_complex_out(m, libm::cos(a));
+                (o.unpolarized(), o.r_p)
+            })
+            .unzip();
+        let t = tir_comparison(n, kappa, tc, &angles, &r, &rp);
+        assert!(t.compared > 20 && t.skipped > 0 && t.worst_over_eps <= TIR_TOL_OVER_EPS, "{} {} {}", t.compared, t.skipped, t.worst_over_eps);
     }
 }
