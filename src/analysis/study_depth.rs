@@ -1,7 +1,11 @@
 //! Section 3c: absorbed-power depth profiles of the PA12 bed with and without
 //! volume scattering against the Beer–Lambert continuum of absorption φα.
 
-use super::beds::{DepthProfile, LEDGER_TOL, Ledger, bed_run, bulk, depth_profile, interior_solid_fraction, ledger, pa12_bed, penetration_quantile, profile_quantile_depth};
+use super::beds::{
+    DepthProfile, LEDGER_TOL, Ledger, bed_run, bulk, depth_profile, interior_solid_fraction, ledger, pa12_bed, penetration_quantile, profile_quantile_depth,
+    read_packing,
+};
+use super::study_pack::COHESIVE_BAND;
 use super::csv::Table;
 use super::scenes::Overrides;
 use super::svg::{Plot, Series, Style};
@@ -14,6 +18,25 @@ const DIRECT_G: f64 = 0.5;
 const LABELS: [&str; 3] = ["no volume scattering", "Ilie ABS scatterers (placeholder)", "direct σ_s, g (assumption)"];
 
 const NAME: &str = "depth_profile";
+const BANDS_NAME: &str = "deep_bed_packing";
+/// Height bands of the deep bed's interior for the packing check.
+const BANDS: usize = 5;
+/// Dynamic viscosity of air at 20 °C [Pa s] for the Stokes terminal speed
+/// (an assumption: a textbook value, Incropera, DeWitt, Bergman & Lavine,
+/// Fundamentals of Heat and Mass Transfer, 6th ed., Wiley 2007, Table A.4).
+const AIR_VISCOSITY_PA_S: f64 = 1.8e-5;
+
+/// One height band of the deep bed: bounds [m], solid fraction, and the
+/// free-fall speed [m/s] of its grains at landing, √(2 g z (φ/φ_insert − 1))
+/// (a grain landing at z fell from z φ/φ_insert in the drag-free collapse of
+/// the insertion column of solid fraction φ_insert).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Band {
+    z_lo_m: f64,
+    z_hi_m: f64,
+    phi: f64,
+    impact_m_per_s: f64,
+}
 
 /// The section.
 pub(crate) struct DepthProfiles;
@@ -32,6 +55,12 @@ pub(crate) struct Data {
     alpha: f64,
     /// Largest |Σ profile − A| over the runs.
     worst_closure: f64,
+    /// Interior height bands of the bed's packing profile.
+    bands: Vec<Band>,
+    /// Stokes terminal speed of a mean grain in air [m/s].
+    stokes_m_per_s: f64,
+    insertion_phi: f64,
+    scene: String,
 }
 
 impl Data {
@@ -76,7 +105,31 @@ impl Section for DepthProfiles {
             worst = worst.max((profile.fraction.iter().sum::<f64>() - l.a).abs());
             runs.push(Run { sigma_s: bulk(ctx, r, "scattering_coeff_per_m")?, g: bulk(ctx, r, "asymmetry_g")?, l, profile });
         }
-        Ok(Data { runs, phi, alpha, worst_closure: worst })
+        // The packing of the bed by height: the deposition drops the grains
+        // from an insertion column without gas drag.
+        let pk = read_packing(ctx, &bed, "deep bed")?;
+        let d_mean = super::beds::packing_scalar(ctx, &bed, "mean_diameter_m")?;
+        let insertion_phi = crate::dem::params::PackParams::default().insertion_solid_fraction;
+        let (a, b) = (2.0 * d_mean, pk.surface_m - 2.0 * d_mean);
+        let gravity = crate::dem::params::PackParams::default().gravity_m_per_s2.abs();
+        let mut bands = Vec::new();
+        for k in 0..BANDS {
+            let (lo, hi) = (a + (b - a) * k as f64 / BANDS as f64, a + (b - a) * (k + 1) as f64 / BANDS as f64);
+            let (mut sum, mut w) = (0.0, 0.0);
+            for &(zl, zh, f) in &pk.profile {
+                if zl >= lo && zh <= hi {
+                    sum += f * (zh - zl);
+                    w += zh - zl;
+                }
+            }
+            let band_phi = if w > 0.0 { sum / w } else { f64::NAN };
+            let z = 0.5 * (lo + hi);
+            bands.push(Band { z_lo_m: lo, z_hi_m: hi, phi: band_phi, impact_m_per_s: libm::sqrt(2.0 * gravity * z * (band_phi / insertion_phi - 1.0)) });
+        }
+        let mat = crate::pipeline::Material::load(&ctx.runner.scene_dir.join("../../data/materials/pa12.toml")).map_err(crate::pipeline::Error::from)?;
+        let rho = mat.get("density_kg_per_m3").ok_or_else(|| Error::Missing("pa12.toml: density_kg_per_m3".into()))?;
+        let stokes_m_per_s = rho * gravity * d_mean * d_mean / (18.0 * AIR_VISCOSITY_PA_S);
+        Ok(Data { runs, phi, alpha, worst_closure: worst, bands, stokes_m_per_s, insertion_phi, scene: bed.spec.name.clone() })
     }
 
     fn tables(d: &Data) -> Vec<(&'static str, Table)> {
@@ -93,7 +146,11 @@ impl Section for DepthProfiles {
                 bl[i].into(),
             ]);
         }
-        vec![(NAME, t)]
+        let mut b = Table::new(&["z_lo_m", "z_hi_m", "solid_fraction", "free_fall_impact_speed_m_per_s"]);
+        for band in &d.bands {
+            b.push(vec![band.z_lo_m.into(), band.z_hi_m.into(), band.phi.into(), band.impact_m_per_s.into()]);
+        }
+        vec![(NAME, t), (BANDS_NAME, b)]
     }
 
     fn figures(d: &Data) -> Vec<(&'static str, Plot)> {
@@ -120,6 +177,14 @@ impl Section for DepthProfiles {
         let mut v = Verdict::default();
         let worst = d.worst_closure;
         v.consistency("D1", "depth profiles integrate to the absorbed ledger (3 runs)", format!("{worst:.1e}"), "≤ 1e-9", worst <= LEDGER_TOL);
+        let in_band = (COHESIVE_BAND.0..=COHESIVE_BAND.1).contains(&d.phi);
+        v.validation(
+            "P5",
+            &format!("interior φ of the deep PA12 bed of chapter 3 (`{}`, the absorb studies' bed) against the in-machine PA12 powder", d.scene),
+            format!("{:.4}", d.phi),
+            "0.46 ± 0.03",
+            in_band,
+        );
         let q = penetration_quantile();
         let p = &d.runs[0].profile;
         let bin = p.bottom_m[0] - p.top_m[0];
@@ -155,6 +220,35 @@ impl Section for DepthProfiles {
             z(2),
             depth(0),
             depth(2)
+        ));
+        let bt = table_path(BANDS_NAME);
+        s.push_str(&format!(
+            "**Packing of this bed.** Its interior solid fraction φ = {phi:.4} is {} the in-machine 0.46 ± 0.03 (P5 — **{}**), \
+             although the cohesive law passes out of sample on the shallower beds of section 1b. By height (`{bt}`):\n\n\
+             | height above floor [mm] | φ | free-fall speed at landing [m/s] |\n|---|---|---|\n",
+            if in_band { "within" } else { "outside" },
+            super::validate::verdict(in_band)
+        ));
+        for band in &d.bands {
+            s.push_str(&format!("| {:.2}–{:.2} | {:.3} | {:.2} |\n", band.z_lo_m * 1e3, band.z_hi_m * 1e3, band.phi, band.impact_m_per_s));
+        }
+        let (first, last) = (d.bands.first().map_or(f64::NAN, |b| b.phi), d.bands.last().map_or(f64::NAN, |b| b.phi));
+        s.push_str(&format!(
+            "\nφ rises with height, from {first:.3} in the lowest band to {last:.3} in the highest, the opposite of what \
+             compaction under the weight of the bed would do (the bottom would be densest). The deposition drops every \
+             grain from a loose insertion column (solid fraction {:.2}, `pack.insertion_solid_fraction`) without gas \
+             drag, so a grain landing at height z has fallen z (φ/φ_insert − 1) and hits the deposit at the speed in the \
+             table; with the energy-preserving cohesion scale (version 3 contact law) the capture speed is that of the \
+             real material, so faster impacts rearrange the deposit and pack it denser. In air the grains could not land \
+             faster than their Stokes terminal speed, ρ g d²/(18 μ) = {:.3} m/s for the mean diameter (μ = {AIR_VISCOSITY_PA_S:.1e} \
+             Pa s, an assumption); the upper bands of this 2.8 mm bed land at several times that. This is a property \
+             of the deposition protocol (a tall drag-free column; a machine spreads 0.1 mm layers with a recoater), \
+             not a defect of the contact law, and it is not physical for PA12 in the machine: the absorb results of \
+             chapter 3 are for a bed about {:.0} % denser than the measured powder. Fixing it belongs to `pack` \
+             (layer-wise insertion or gas drag) and is not done here.\n\n",
+            d.insertion_phi,
+            d.stokes_m_per_s,
+            100.0 * (phi / 0.46 - 1.0)
         ));
         v.assumptions.push(format!(
             "Volume scattering: the optics stage's default equivalent scatterer (Ilie et al., fitted for ABS) is a placeholder for \

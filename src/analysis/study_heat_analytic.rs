@@ -162,7 +162,7 @@ impl Section for Analytic {
         let (n, r, ac) = CHAIN;
         let s = &mut v.text;
         s.push_str(&format!(
-            "### 5c. Analytic checks\n\n*Compares* the heat kernels with two analytic solutions (PA12 constants at the \
+            "### 4c. Analytic checks\n\n*Compares* the heat kernels with two analytic solutions (PA12 constants at the \
              preheat, k_s = {:.4} W/(m K); table `{tab}`). Two spheres of {} and {} µm through one contact of radius {} µm, \
              starting at {t1} and {t2} K, equilibrate as ΔT₀ exp(−H t (1/C₁ + 1/C₂)) with H = 2 k_s a: the worst \
              deviation over the outputs, as a fraction of ΔT₀, is\n\n| scheme | step [s] | worst error / ΔT₀ |\n|---|---|---|\n",

@@ -27,10 +27,15 @@ const TEMPERATURES_C: [f64; 4] = [30.0, 70.0, 130.0, 170.0];
 /// stays within a few kelvin of its floor (k_s(T) nearly constant across it).
 const FLUX_W_PER_M2: f64 = 20.0;
 /// Backward-Euler steps to the steady state, and their length for a bed with
-/// and without gas (many times the slowest decay time L²/α of each).
+/// and without gas. The slowest mode of a slab held at the floor and heated
+/// at the top decays with τ₁ = 4H²(ρc)_bed/(π²k): for H ≈ 0.87 mm,
+/// (ρc)_bed ≈ 6e5 J/(m³ K), τ₁ ≈ 3 s with gas (k ≈ 0.08 W/(m K)) and ≈ 600 s
+/// for contacts alone (k ≈ 3e-4). Backward Euler damps it by 1/(1 + Δt/τ₁)
+/// per step, so the 50 steps of the second half leave < 1e-6 of it in both.
+/// (50 s steps without gas, used before, left 3e-2: not a steady state.)
 const STEPS: f64 = 100.0;
 const STEP_WITH_GAS_S: f64 = 1.0;
-const STEP_CONTACTS_ONLY_S: f64 = 50.0;
+const STEP_CONTACTS_ONLY_S: f64 = 500.0;
 /// The fit of dT/dz uses particles with centres in this fraction of the bed height.
 const FIT_SLAB: (f64, f64) = (0.25, 0.75);
 /// Acceptance: model with gas against the measurement, and against Zehner–Schlünder.
@@ -293,7 +298,7 @@ impl Section for BedConductivity {
         let (fig, tab) = (figure_path(NAME), table_path(NAME));
         let s = &mut v.text;
         s.push_str(&format!(
-            "### 5a. Effective conductivity of the PA12 bed\n\n![bed conductivity]({fig})\n\n*Measures* the effective \
+            "### 4a. Effective conductivity of the PA12 bed\n\n![bed conductivity]({fig})\n\n*Measures* the effective \
              conductivity of a PA12 bed from `pack` ({} particles, height {:.0} µm, porosity ε = {:.3} of the fitted \
              slab) with the heat stage's kernels: a uniform flux of {FLUX_W_PER_M2} W/m² enters the exposed top surface, \
              the floor is held at the target temperature, no losses, no phase change; backward Euler to the steady state \
@@ -304,8 +309,8 @@ impl Section for BedConductivity {
              (`data/experiments/pa12_powder_conductivity.csv`), and Zehner & Schlünder, Chem. Ing. Tech. 42 (1970) \
              933–941, doi:10.1002/cite.330421408, at the slab's ε, k_s(T) of the material file and the same k_f(T). \
              Table: `{tab}`.\n\n\
-             | T target [°C] | T mean [°C] | k_f [W/(m K)] | k_s [W/(m K)] | model, gas [W/(m K)] | model, contacts only | measured | Zehner–Schlünder | model/measured − 1 |\n\
-             |---|---|---|---|---|---|---|---|---|\n",
+             | T target [°C] | T mean [°C] | k_f [W/(m K)] | k_s [W/(m K)] | model, gas [W/(m K)] | model, contacts only | measured | Zehner–Schlünder | model/measured − 1 | late change / drop, gas / contacts only |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
             d.particles,
             d.height_m * 1e6,
             d.porosity,
@@ -317,14 +322,16 @@ impl Section for BedConductivity {
         for (k, &tc) in TEMPERATURES_C.iter().enumerate() {
             let m = interp(&d.measured, gas[k].mean_k - 273.15);
             s.push_str(&format!(
-                "| {tc:.0} | {:.2} | {:.4} | {:.4} | {:.4} | {:.5} | {m:.4} | {:.4} | {:+.1} % |\n",
+                "| {tc:.0} | {:.2} | {:.4} | {:.4} | {:.4} | {:.5} | {m:.4} | {:.4} | {:+.1} % | {:.1e} / {:.1e} |\n",
                 gas[k].mean_k - 273.15,
                 gas[k].gas_conductivity_w_per_m_k,
                 d.k_solid[k],
                 gas[k].k_w_per_m_k,
                 dry[k].k_w_per_m_k,
                 d.zs(k),
-                100.0 * (gas[k].k_w_per_m_k / m - 1.0)
+                100.0 * (gas[k].k_w_per_m_k / m - 1.0),
+                gas[k].late_change_k / gas[k].slab_drop_k.abs(),
+                dry[k].late_change_k / dry[k].slab_drop_k.abs()
             ));
         }
         let trend_model = gas.last().map_or(f64::NAN, |r| r.k_w_per_m_k) / gas[0].k_w_per_m_k;

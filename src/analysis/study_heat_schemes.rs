@@ -238,7 +238,7 @@ impl Section for Schemes {
         let (fig, tab) = (figure_path(NAME), table_path(NAME));
         let s = &mut v.text;
         s.push_str(&format!(
-            "### 5b. Explicit vs implicit integration\n\n![schemes]({fig})\n\n*Measures* the error and the cost of the \
+            "### 4b. Explicit vs implicit integration\n\n![schemes]({fig})\n\n*Measures* the error and the cost of the \
              three integrators on a short line scan (scene `heat_line.toml`: {} particles, {} links; the default `[heat]` \
              with every effect on, a dwell of {} ms; {:.1} ms in all; not the full default scene, whose 1 s dwell makes the \
              fine reference too slow for the study). Reference: Crank–Nicolson at {REFERENCE_FACTOR} × the explicit \

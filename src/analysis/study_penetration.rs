@@ -186,7 +186,8 @@ impl Section for Penetration {
              no diffraction, no interference between touching grains whose gaps are far below λ), for the assumed \
              n = {:.2} and the swept α (both assumptions of the material file), and for the contact geometry the tracer \
              receives from `pack` (the optical necks between touching grains, which light crosses without a Fresnel \
-             interface, are as large as the DEM overlaps make them). δ_eff is below the bulk 1/α at {below_bulk} of {n} absorption coefficients (δ_eff·α = \
+             interface, are discs of the real-modulus Hertz radius at the DEM's contact force, a = √(R*δ)(E_soft/E)^{{1/3}}; \
+             the bed itself is the drag-free deposition of section 3c, denser than the in-machine powder). δ_eff is below the bulk 1/α at {below_bulk} of {n} absorption coefficients (δ_eff·α = \
              {ra:.3}…{rb:.3}), below the continuum slab of φα at {below_slab} of {n}, and below the index-matched control \
              at {below_matched} of {n}; the decay length is below 1/α at {decay_below} of {n} (decay·α = {da:.3}…{db:.3}). \
              Osmanlic, Wudy, Laumer, Schmidt, Drummer & Körner (\"Modeling of laser beam absorption in a polymer \

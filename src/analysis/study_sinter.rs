@@ -150,7 +150,7 @@ impl Section for Sinter {
             true,
         );
         v.text = format!(
-            "### Neck growth of PA12 doublets\n\n\
+            "### 5a. Neck growth of PA12 doublets\n\n\
              Two equal spheres sinter by the Pokluda et al. (1997) law through the per-contact neck code of the heat \
              stage (`src/sinter`), with the contact temperature relaxing toward the stage temperature, \
              T(t) = T_s − (T_s − T₀) exp(−t/t_h), and Arrhenius viscosity. Calibrated on set B \

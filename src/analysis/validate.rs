@@ -315,10 +315,10 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_depth::DepthProfiles>,
     run_section::<super::study_penetration::Penetration>,
     run_section::<super::study_convergence::Convergence>,
-    run_section::<super::study_sinter::Sinter>,
     run_section::<super::study_heat_bed::BedConductivity>,
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,
+    run_section::<super::study_sinter::Sinter>,
 ];
 
 /// Rebuilds the study into `out_dir` (`figures/`, `tables/`, `VALIDATION.md`)
