@@ -233,22 +233,25 @@ impl Section for DepthProfiles {
             s.push_str(&format!("| {:.2}–{:.2} | {:.3} | {:.2} |\n", band.z_lo_m * 1e3, band.z_hi_m * 1e3, band.phi, band.impact_m_per_s));
         }
         let (first, last) = (d.bands.first().map_or(f64::NAN, |b| b.phi), d.bands.last().map_or(f64::NAN, |b| b.phi));
+        let upper = super::beds::min_max(d.bands.iter().skip(1).map(|b| b.impact_m_per_s));
         s.push_str(&format!(
             "\nφ rises with height, from {first:.3} in the lowest band to {last:.3} in the highest, the opposite of what \
              compaction under the weight of the bed would do (the bottom would be densest). The deposition drops every \
              grain from a loose insertion column (solid fraction {:.2}, `pack.insertion_solid_fraction`) without gas \
              drag, so a grain landing at height z has fallen z (φ/φ_insert − 1) and hits the deposit at the speed in the \
-             table; with the energy-preserving cohesion scale (version 3 contact law) the capture speed is that of the \
-             real material, so faster impacts rearrange the deposit and pack it denser. In air the grains could not land \
-             faster than their Stokes terminal speed, ρ g d²/(18 μ) = {:.3} m/s for the mean diameter (μ = {AIR_VISCOSITY_PA_S:.1e} \
-             Pa s, an assumption); the upper bands of this 2.8 mm bed land at several times that. This is a property \
-             of the deposition protocol (a tall drag-free column; a machine spreads 0.1 mm layers with a recoater), \
-             not a defect of the contact law, and it is not physical for PA12 in the machine: the absorb results of \
-             chapter 3 are for a bed about {:.0} % denser than the measured powder. Fixing it belongs to `pack` \
-             (layer-wise insertion or gas drag) and is not done here.\n\n",
+             table. The denser upper bands are those whose grains land faster, which points to the deposition protocol \
+             rather than the contact law: cohesive capture depends on the impact speed, and the version 3 cohesion \
+             scale keeps the real material's capture speed (not isolated here by a run at a lower drop height). In \
+             air the grains could not land faster than their Stokes terminal speed, ρ g d²/(18 μ) = {:.3} m/s for the \
+             mean diameter (μ = {AIR_VISCOSITY_PA_S:.1e} Pa s, an assumption); the bands above the lowest land at \
+             {:.1}–{:.1} times that. A tall drag-free column is not how the machine lays powder (a recoater spreads thin \
+             layers), so this density is not physical for PA12 in the machine: the absorb results of chapter 3 are \
+             for a bed about {:.0} % denser than the measured powder. Fixing it belongs to `pack` (layer-wise insertion or gas drag) and is not done here.\n\n",
             d.insertion_phi,
             d.stokes_m_per_s,
-            100.0 * (phi / 0.46 - 1.0)
+            upper.0 / d.stokes_m_per_s,
+            upper.1 / d.stokes_m_per_s,
+            100.0 * (phi / (0.5 * (COHESIVE_BAND.0 + COHESIVE_BAND.1)) - 1.0)
         ));
         v.assumptions.push(format!(
             "Volume scattering: the optics stage's default equivalent scatterer (Ilie et al., fitted for ABS) is a placeholder for \

@@ -16,6 +16,11 @@ use crate::sinter::doublet::{self, DoubletPoint, DoubletViscosity, HotStageFit, 
 const RMS_TOLERANCE: f64 = 1e-3;
 /// Final x/R against the full-coalescence limit 2^{1/3}.
 const FINAL_TOLERANCE: f64 = 0.02;
+/// S4: the out-of-sample RMS on set A against the in-sample RMS on set B. A
+/// calibration that transfers to another doublet of the same powder should
+/// predict it about as well as it fits its own data; a factor 2 is a
+/// conventional allowance for doublet-to-doublet scatter, not a physical bound.
+const OUT_OF_SAMPLE_FACTOR: f64 = 2.0;
 /// Model curve: output interval (s) and end (s).
 const CURVE_DT_S: f64 = 0.1;
 const CURVE_END_S: f64 = 15.0;
@@ -128,26 +133,27 @@ impl Section for Sinter {
             "≤ 1e-3",
             d_a <= RMS_TOLERANCE && d_b <= RMS_TOLERANCE,
         );
-        v.validation(
+        // S2 and S3 are properties of the law and of the fit on its own data.
+        v.consistency(
             "S2",
-            "model x/R at 15 s against full coalescence 2^(1/3) (volume conservation limit)",
+            "model x/R at 15 s against full coalescence 2^(1/3) (the volume-conserving limit the Pokluda law is built to reach)",
             format!("{final_b:.4} ({:.2} %)", 100.0 * final_dev),
             "≤ 2 %",
             final_dev <= FINAL_TOLERANCE,
         );
-        v.validation(
+        v.consistency(
             "S3",
-            "hot-stage model fits measured set B better than the best constant viscosity",
+            "hot-stage model (3 fitted parameters) fits its calibration set B better than the best constant viscosity (1 parameter), in sample",
             format!("RMS {:.4} vs {:.4}", c.rms[1], c.rms_constant_b),
             "model < constant",
             c.rms[1] < c.rms_constant_b,
         );
-        v.validation(
+        let s4 = v.validation(
             "S4",
-            "RMS of x/R on measured set A (not used for calibration)",
-            format!("{:.4}", c.rms[0]),
-            "reported; no tolerance claimed (set A is a slower doublet)",
-            true,
+            "RMS of x/R on measured set A (not used for calibration) against the in-sample RMS on set B",
+            format!("{:.4} = {:.1} × RMS B ({:.4})", c.rms[0], c.rms[0] / c.rms[1], c.rms[1]),
+            "≤ 2 × RMS B (conventional allowance for doublet-to-doublet scatter)",
+            c.rms[0] <= OUT_OF_SAMPLE_FACTOR * c.rms[1],
         );
         v.text = format!(
             "### 5a. Neck growth of PA12 doublets\n\n\
@@ -160,9 +166,14 @@ impl Section for Sinter {
              | quantity | value |\n|---|---|\n\
              | RMS x/R, set A (validation) | {:.4} |\n| RMS x/R, set B (calibration) | {:.4} |\n\
              | best constant η on set B | {:.0} Pa s, RMS {:.4} |\n| model x/R at 15 s (set B radius) | {:.4} |\n\n\
-             The model calibrated on set B does not fit set A (RMS {:.3}): that doublet grows more slowly and ends \
-             lower, which one viscosity model for both cannot reproduce without a second parameter per doublet. \
-             Figure [{fig}]({fig}), table [{tab}]({tab}).\n",
+             Out of sample the model calibrated on set B predicts set A with RMS {:.3}, {:.1} times its in-sample \
+             error on B — **{}** (S4, ≤ 2×): set A grows more slowly and ends lower (x/R ≈ 1.08 at 10 s against 1.30 \
+             for B). The stage temperature of neither doublet is recorded, and the PA12 melt viscosity depends \
+             strongly on temperature and on powder ageing, so the two doublets probably sintered at different \
+             effective viscosities; one η(T) with the same assumed stage temperature cannot predict both, and the \
+             model is calibrated, not validated, for neck growth. S2 (the coalescence limit) and S3 (a better fit \
+             with more parameters on the calibration data) are consistency checks. Figure [{fig}]({fig}), \
+             table [{tab}]({tab}).\n",
             m.stage_viscosity_pa_s,
             m.stage_temperature_k,
             m.heating_time_constant_s,
@@ -175,6 +186,8 @@ impl Section for Sinter {
             c.rms_constant_b,
             final_b,
             c.rms[0],
+            c.rms[0] / c.rms[1],
+            super::validate::verdict(s4),
         );
         v.assumptions.push(
             "Neck growth: the hot-stage temperature of the PA12 doublets is not recorded; T_s = 200 °C is assumed and \

@@ -40,7 +40,9 @@ pub enum Error {
 /// How large the study is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Scale {
-    /// The published study (`make validate`, ≲15 min on 2 cores).
+    /// The published study (`make validate`): from a clean cache 23 min wall,
+    /// 411 s user CPU on the 2 shared cores (2026-12-16); about 1 min when
+    /// every stage is cached (the library-only sections always recompute).
     Full,
     /// Smaller particle counts and ray numbers (`make validate-quick`, ~1–2 min).
     Quick,
