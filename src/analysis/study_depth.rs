@@ -245,13 +245,20 @@ impl Section for DepthProfiles {
              air the grains could not land faster than their Stokes terminal speed, ρ g d²/(18 μ) = {:.3} m/s for the \
              mean diameter (μ = {AIR_VISCOSITY_PA_S:.1e} Pa s, an assumption); the bands above the lowest land at \
              {:.1}–{:.1} times that. A tall drag-free column is not how the machine lays powder (a recoater spreads thin \
-             layers), so this density is not physical for PA12 in the machine: the absorb results of chapter 3 are \
-             for a bed about {:.0} % denser than the measured powder. Fixing it belongs to `pack` (layer-wise insertion or gas drag) and is not done here.\n\n",
+             layers), so the rise is not physical for PA12 in the machine; {}\n\n",
             d.insertion_phi,
             d.stokes_m_per_s,
             upper.0 / d.stokes_m_per_s,
             upper.1 / d.stokes_m_per_s,
-            100.0 * (phi / (0.5 * (COHESIVE_BAND.0 + COHESIVE_BAND.1)) - 1.0)
+            if in_band {
+                "at this bed depth the interior still stays within the in-machine band.".to_string()
+            } else {
+                format!(
+                    "the absorb results of chapter 3 are for a bed about {:.0} % denser than the measured powder. Fixing it \
+                     belongs to `pack` (layer-wise insertion or gas drag) and is not done here.",
+                    100.0 * (phi / (0.5 * (COHESIVE_BAND.0 + COHESIVE_BAND.1)) - 1.0)
+                )
+            }
         ));
         v.assumptions.push(format!(
             "Volume scattering: the optics stage's default equivalent scatterer (Ilie et al., fitted for ABS) is a placeholder for \
