@@ -40,7 +40,9 @@ pub enum Error {
 /// How large the study is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Scale {
-    /// The published study (`make validate`, ≲15 min on 2 cores).
+    /// The published study (`make validate`): from a clean cache 23 min wall,
+    /// 411 s user CPU on the 2 shared cores (2026-12-16); about 1 min when
+    /// every stage is cached (the library-only sections always recompute).
     Full,
     /// Smaller particle counts and ray numbers (`make validate-quick`, ~1–2 min).
     Quick,
@@ -315,10 +317,10 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_depth::DepthProfiles>,
     run_section::<super::study_penetration::Penetration>,
     run_section::<super::study_convergence::Convergence>,
-    run_section::<super::study_sinter::Sinter>,
     run_section::<super::study_heat_bed::BedConductivity>,
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,
+    run_section::<super::study_sinter::Sinter>,
 ];
 
 /// Rebuilds the study into `out_dir` (`figures/`, `tables/`, `VALIDATION.md`)
