@@ -25,9 +25,14 @@
 //! `contact_youngs_modulus_pa`; a bed without it is taken at the real
 //! modulus, i.e. uncorrected) to the material's real modulus.
 //!
-//! Initial temperature: the preheat, uniform, unless the `particles`
-//! artifact carries a `temperature_k` column (the import stage does not
-//! write one yet), which then gives each particle's initial temperature.
+//! Initial temperature (`initial_temperature`): `preheat` (the default), the
+//! preheat, uniform; or `bed`, each particle's `temperature_k` of the
+//! `particles` artifact (written by `import` from a bed file with a
+//! temperature column, e.g. a LIGGGHTS dump of `fix heat/gran`), so a bed can
+//! be compared with another code or continued from an earlier run. `bed`
+//! refuses a `particles` artifact without the column, and a temperature that
+//! is not finite and positive or (with `phase_change`) not below the melting
+//! onset, naming the particle.
 
 use super::slots::{ABSORB_SUMMARY, ABSORPTION_MAP, DOMAIN, ENERGY_LEDGER, NECKS, PARTICLES, PEAK_TEMPERATURE, THERMAL_FRAMES};
 use crate::sinter::{ArrheniusViscosity, BedSintering, ConstantViscosity, NeckRow, Pokluda, SinterParams, Sinterer, SurfaceTension, ViscosityLaw};
@@ -69,6 +74,23 @@ pub enum BottomKind {
     Adiabatic,
 }
 
+/// Where the initial temperature field comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialTemperature {
+    /// The preheat, uniform.
+    #[default]
+    Preheat,
+    /// The `temperature_k` column of `particles`.
+    Bed,
+}
+
+impl InitialTemperature {
+    fn is_preheat(&self) -> bool {
+        *self == InitialTemperature::Preheat
+    }
+}
+
 /// How contact radii are taken from the overlaps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -93,6 +115,9 @@ pub struct HeatParams {
     /// Bed temperature before the pass [K] (PA12: 165–172 °C; 170 °C in
     /// Materials 16(2) 753 (2023), Table 1).
     pub preheat_k: f64,
+    /// Initial temperature field: `preheat` (uniform) or `bed` (the
+    /// `temperature_k` column of `particles`).
+    pub initial_temperature: InitialTemperature,
     /// Gas above the bed [K]; unset: the preheat.
     pub ambient_temperature_k: Option<f64>,
     /// Conductivity of the gas in the pores [W/(m K)] (N₂ near 170 °C; assumption).
@@ -139,6 +164,7 @@ impl Default for HeatParams {
             scan_speed_m_per_s: 1.0,
             beam_radius_m: crate::raytrace::TraceParams::default().beam_radius_m,
             preheat_k: 443.15,
+            initial_temperature: InitialTemperature::Preheat,
             ambient_temperature_k: None,
             gas_conductivity_w_per_m_k: 0.035,
             convection_coefficient_w_per_m2_k: 10.0,
@@ -220,6 +246,9 @@ pub struct HeatConfig {
     pub scan_speed_m_per_s: f64,
     pub beam_radius_m: f64,
     pub preheat_k: f64,
+    /// Absent from the key when `preheat` (the default).
+    #[serde(skip_serializing_if = "InitialTemperature::is_preheat")]
+    pub initial_temperature: InitialTemperature,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bottom_temperature_k: Option<f64>,
     pub dwell_time_s: f64,
@@ -388,6 +417,7 @@ impl HeatConfig {
             scan_speed_m_per_s: p.scan_speed_m_per_s,
             beam_radius_m: p.beam_radius_m,
             preheat_k: p.preheat_k,
+            initial_temperature: p.initial_temperature,
             bottom_temperature_k,
             dwell_time_s: p.dwell_time_s,
             output_interval_s: p.output_interval_s,
@@ -583,6 +613,38 @@ impl Sintering {
     }
 }
 
+/// The initial temperatures the configuration asks for: `None` for the
+/// preheat; for `bed`, the `temperature_k` column of `particles` (in its id
+/// order, the bed's), each finite, positive and, with phase change, below
+/// the melting onset.
+pub fn initial_temperatures(cfg: &HeatConfig, particles: &RecordBatch) -> Result<Option<Vec<f64>>, StageError> {
+    if cfg.initial_temperature.is_preheat() {
+        return Ok(None);
+    }
+    let bad = |message: String| StageError::Physics { stage: "heat".into(), message };
+    if particles.column_by_name("temperature_k").is_none() {
+        return Err(bad(
+            "initial_temperature = \"bed\" needs a `temperature_k` column in `particles`; this bed has none (import a bed file with a \
+             temperature_k/temperature_c column or a LIGGGHTS dump with f_Temp, or set initial_temperature = \"preheat\")"
+                .into(),
+        ));
+    }
+    let t = f64s(particles, "particles", "temperature_k")?;
+    let ids = u32s(particles, "particles", "particle_id")?;
+    let upper = cfg.material.phase.as_ref().map(|p| p.melt_onset_k);
+    for (&id, &tk) in ids.iter().zip(t) {
+        let ok = tk.is_finite() && tk > 0.0 && upper.is_none_or(|u| tk < u);
+        if !ok {
+            let range = match upper {
+                Some(u) => format!("(0, {u}) K, below the melting onset (phase_change is on)"),
+                None => "(0, inf) K".into(),
+            };
+            return Err(bad(format!("initial_temperature = \"bed\": particles.temperature_k of particle {id} is {tk} K, outside {range}")));
+        }
+    }
+    Ok(Some(t.to_vec()))
+}
+
 /// Runs the heat physics on a bed and a source (the stage without artifacts).
 /// `initial_k`: per-particle initial temperatures (`None`: the preheat).
 pub fn simulate(
@@ -690,11 +752,7 @@ impl Stage for Heat {
             tracing::warn!("domain has no contact_youngs_modulus_pa column: contact radii taken at the real modulus (uncorrected)");
         }
         let src = source_from(cfg, &bed, io.input(&ABSORPTION_MAP)?, io.input(&ABSORB_SUMMARY)?)?;
-        let particles = io.input(&PARTICLES)?;
-        let initial = match particles.column_by_name("temperature_k") {
-            Some(_) => Some(f64s(particles, "particles", "temperature_k")?.to_vec()),
-            None => None,
-        };
+        let initial = initial_temperatures(cfg, io.input(&PARTICLES)?)?;
         let r = simulate(cfg, bed, modulus, initial.as_deref(), &src).map_err(physics)?;
 
         let fr = &r.frames;

@@ -5,11 +5,20 @@
 //! - `csv`: a header row naming the columns `particle_id`, `x`, `y`, `z` and
 //!   `radius` with a length unit suffix each (`x_m`, `x_um`, `radius_mm`, ...),
 //!   then one particle per row; lines starting with `#` are comments. The
-//!   periodic box comes from the parameters `box_x_m` and `box_y_m`.
+//!   periodic box comes from the parameters `box_x_m` and `box_y_m`. An
+//!   optional temperature column (`temperature_k`, or `temperature_c`) gives
+//!   each particle's temperature.
 //! - `liggghts_dump`: a LIGGGHTS/LAMMPS text dump (`ITEM: ATOMS id ... x y z
 //!   radius`); the last snapshot is used, the box comes from its `BOX BOUNDS`,
 //!   the floor (z = 0) is the lower z bound, and `length_scale` converts its
-//!   lengths to metres.
+//!   lengths to metres. An optional per-atom temperature column (the
+//!   `fix property/atom Temp` of `fix heat/gran`, dumped as `f_Temp` or
+//!   `f_Temp[0]`; in kelvin, LIGGGHTS runs in SI) gives each particle's
+//!   temperature.
+//!
+//! A bed with temperatures is written as `particles` with the optional
+//! column `temperature_k` ([`PARTICLES_WITH_TEMPERATURE`]); `heat` starts
+//! from it when its scene asks (`initial_temperature = "bed"`).
 //!
 //! The `domain` artifact records the Young's modulus under which the bed's
 //! overlaps were produced, `contact_youngs_modulus_pa`: by default the
@@ -20,7 +29,7 @@
 //! The cache key holds the blake3 hash of the file's bytes, never its path, so
 //! moving the file reruns nothing and editing it reruns everything below.
 
-use super::slots::{DOMAIN, PARTICLES};
+use super::slots::{DOMAIN, PARTICLES, PARTICLES_WITH_TEMPERATURE};
 use crate::pipeline::stage::params_from;
 use crate::pipeline::table::{Column, build};
 use crate::pipeline::units;
@@ -75,6 +84,8 @@ pub struct ImportConfig {
     /// The resolved `contact_youngs_modulus_pa` (parameter, else material).
     pub contact_youngs_modulus_pa: f64,
     pub bed: ImportedBed,
+    /// Each particle's temperature [K] in the bed's (id) order, when the file has a temperature column.
+    pub temperatures_k: Option<Vec<f64>>,
 }
 
 /// The cache key of an import: the file's content hash stands for the file
@@ -139,27 +150,46 @@ fn parse_f64(s: &str, what: &str, line: usize) -> Result<f64, ConfigError> {
     }
 }
 
-/// Parses the CSV form; lengths are converted by the header's unit suffixes.
-pub fn parse_csv(text: &str) -> Result<(Vec<u32>, Vec<[f64; 3]>, Vec<f64>), ConfigError> {
+/// A bed as read from a file, in the file's order and units (a CSV's are
+/// already SI).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParsedBed {
+    pub ids: Vec<u32>,
+    pub centres: Vec<[f64; 3]>,
+    pub radii: Vec<f64>,
+    /// Per-particle temperature [K] (`None`: the file has no temperature column).
+    pub temperatures_k: Option<Vec<f64>>,
+}
+
+/// A temperature must be a finite number of kelvin above zero.
+fn check_temperature(t_k: f64, what: &str, line: usize) -> Result<f64, ConfigError> {
+    if t_k > 0.0 && t_k.is_finite() {
+        Ok(t_k)
+    } else {
+        Err(invalid("file", format!("line {line}: {what} {t_k} K is outside the allowed range (0, inf) K")))
+    }
+}
+
+/// Parses the CSV form; lengths are converted by the header's unit suffixes,
+/// a `temperature_k` / `temperature_c` column to kelvin.
+pub fn parse_csv(text: &str) -> Result<ParsedBed, ConfigError> {
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let Some((hl, header)) = lines.next() else { return Err(invalid("file", "no header row")) };
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let find = |si_name: &str| -> Option<(usize, &'static units::UnitSuffix)> {
+        names.iter().enumerate().find_map(|(i, n)| units::to_si(n).filter(|(si, _)| si == si_name).map(|(_, unit)| (i, unit)))
+    };
     let col = |stem: &str| -> Result<(usize, &'static units::UnitSuffix), ConfigError> {
-        for (i, n) in names.iter().enumerate() {
-            if let Some((si, unit)) = units::to_si(n) {
-                if si == format!("{stem}_m") {
-                    return Ok((i, unit));
-                }
-            }
-        }
-        Err(invalid("file", format!("line {}: header lacks a `{stem}` column with a length unit (e.g. `{stem}_m`, `{stem}_um`)", hl + 1)))
+        find(&format!("{stem}_m"))
+            .ok_or_else(|| invalid("file", format!("line {}: header lacks a `{stem}` column with a length unit (e.g. `{stem}_m`, `{stem}_um`)", hl + 1)))
     };
     let cols = [col("x")?, col("y")?, col("z")?, col("radius")?];
+    let temp_col = find("temperature_k");
     let id_col = names
         .iter()
         .position(|n| *n == "particle_id")
         .ok_or_else(|| invalid("file", format!("line {}: header lacks `particle_id`", hl + 1)))?;
-    let (mut ids, mut centers, mut radii) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ids, mut centres, mut radii, mut temps) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for (i, line) in lines {
         let f: Vec<&str> = line.split(',').collect();
         if f.len() != names.len() {
@@ -168,15 +198,23 @@ pub fn parse_csv(text: &str) -> Result<(Vec<u32>, Vec<[f64; 3]>, Vec<f64>), Conf
         let id = f[id_col].trim().parse::<u32>().map_err(|_| invalid("file", format!("line {}: particle_id `{}` is not a u32", i + 1, f[id_col].trim())))?;
         let v = |k: usize, what: &str| -> Result<f64, ConfigError> { Ok(cols[k].1.apply(parse_f64(f[cols[k].0], what, i + 1)?)) };
         ids.push(id);
-        centers.push([v(0, "x")?, v(1, "y")?, v(2, "z")?]);
+        centres.push([v(0, "x")?, v(1, "y")?, v(2, "z")?]);
         radii.push(v(3, "radius")?);
+        if let Some((c, unit)) = temp_col {
+            temps.push(check_temperature(unit.apply(parse_f64(f[c], names[c], i + 1)?), names[c], i + 1)?);
+        }
     }
-    Ok((ids, centers, radii))
+    Ok(ParsedBed { ids, centres, radii, temperatures_k: temp_col.map(|_| temps) })
 }
 
+/// Column names of a dump's per-atom temperature (`fix heat/gran`'s
+/// `Temp` property, as `dump custom` names it).
+pub const DUMP_TEMPERATURE_COLUMNS: &[&str] = &["f_Temp", "f_Temp[0]"];
+
 /// Parses the last snapshot of a LIGGGHTS/LAMMPS dump: ids, centres, radii
-/// and the box `[x_lo, x_hi, y_lo, y_hi, z_lo, z_hi]`, in the dump's units.
-pub fn parse_liggghts_dump(text: &str) -> Result<(Vec<u32>, Vec<[f64; 3]>, Vec<f64>, [f64; 6]), ConfigError> {
+/// (and temperatures, from a [`DUMP_TEMPERATURE_COLUMNS`] column) and the box
+/// `[x_lo, x_hi, y_lo, y_hi, z_lo, z_hi]`, in the dump's units.
+pub fn parse_liggghts_dump(text: &str) -> Result<(ParsedBed, [f64; 6]), ConfigError> {
     let lines: Vec<&str> = text.lines().collect();
     let last = lines
         .iter()
@@ -214,6 +252,7 @@ pub fn parse_liggghts_dump(text: &str) -> Result<(Vec<u32>, Vec<[f64; 3]>, Vec<f
         (None, Some(d)) => (d, 0.5),
         _ => return Err(invalid("file", format!("line {}: ATOMS needs radius or diameter", a_line + 1))),
     };
+    let t_col = pos(DUMP_TEMPERATURE_COLUMNS);
     // Each atom takes a line: a count beyond the file's lines is refused
     // before anything is allocated for it.
     if n > lines.len().saturating_sub(a_line + 1) {
@@ -223,6 +262,7 @@ pub fn parse_liggghts_dump(text: &str) -> Result<(Vec<u32>, Vec<[f64; 3]>, Vec<f
         ));
     }
     let (mut ids, mut centers, mut radii) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut temps = Vec::with_capacity(if t_col.is_some() { n } else { 0 });
     for k in 0..n {
         let ln = a_line + 1 + k;
         let l = lines.get(ln).ok_or_else(|| invalid("file", format!("snapshot holds fewer than {n} atoms")))?;
@@ -233,17 +273,27 @@ pub fn parse_liggghts_dump(text: &str) -> Result<(Vec<u32>, Vec<[f64; 3]>, Vec<f
         ids.push(f[id].parse::<u32>().map_err(|_| invalid("file", format!("line {}: id `{}` is not a u32", ln + 1, f[id])))?);
         centers.push([parse_f64(f[x], "x", ln + 1)?, parse_f64(f[y], "y", ln + 1)?, parse_f64(f[z], "z", ln + 1)?]);
         radii.push(parse_f64(f[r_col], "radius", ln + 1)? * r_scale);
+        if let Some(c) = t_col {
+            temps.push(check_temperature(parse_f64(f[c], names[c], ln + 1)?, names[c], ln + 1)?);
+        }
     }
-    Ok((ids, centers, radii, bounds))
+    Ok((ParsedBed { ids, centres: centers, radii, temperatures_k: t_col.map(|_| temps) }, bounds))
 }
 
-/// Sorts by id, wraps x and y into the box, and checks the bed.
-fn finish(ids: Vec<u32>, centers: Vec<[f64; 3]>, radii: Vec<f64>, box_x_m: f64, box_y_m: f64) -> Result<ImportedBed, ConfigError> {
-    if ids.is_empty() {
+/// Sorts by id, wraps x and y into the box, and checks the bed; the
+/// temperatures (if any) are put in the same order.
+fn finish(p: ParsedBed, box_x_m: f64, box_y_m: f64) -> Result<(ImportedBed, Option<Vec<f64>>), ConfigError> {
+    if p.ids.is_empty() {
         return Err(invalid("file", "holds no particles"));
     }
-    let centres = centers.into_iter().map(Vec3::from_array).collect();
-    Bed::wrapped_sorted(ids, centres, radii, PeriodicBox::new(box_x_m, box_y_m)).map_err(|e| invalid("file", e.to_string()))
+    let temperatures = p.temperatures_k.map(|t| {
+        let mut order: Vec<usize> = (0..p.ids.len()).collect();
+        order.sort_by_key(|&i| p.ids[i]);
+        order.into_iter().map(|i| t[i]).collect::<Vec<f64>>()
+    });
+    let centres = p.centres.into_iter().map(Vec3::from_array).collect();
+    let bed = Bed::wrapped_sorted(p.ids, centres, p.radii, PeriodicBox::new(box_x_m, box_y_m)).map_err(|e| invalid("file", e.to_string()))?;
+    Ok((bed, temperatures))
 }
 
 /// Box and length options of `pbfsim import`.
@@ -281,7 +331,8 @@ pub struct Import;
 
 impl Stage for Import {
     const NAME: &'static str = "import";
-    const VERSION: u32 = 2;
+    /// 3: a temperature column of the file is carried into `particles`.
+    const VERSION: u32 = 3;
     type Config = ImportConfig;
 
     fn inputs() -> &'static [Slot] {
@@ -313,22 +364,22 @@ impl Stage for Import {
             ConfigError::Invalid { key, message } if key == "file" => invalid("file", format!("{}: {message}", path.display())),
             other => other,
         };
-        let bed = match params.format {
+        let (bed, temperatures_k) = match params.format {
             ImportFormat::Csv => {
-                let (ids, c, r) = parse_csv(&text).map_err(in_file)?;
-                finish(ids, c, r, positive("box_x_m", params.box_x_m)?, positive("box_y_m", params.box_y_m)?).map_err(in_file)?
+                let parsed = parse_csv(&text).map_err(in_file)?;
+                finish(parsed, positive("box_x_m", params.box_x_m)?, positive("box_y_m", params.box_y_m)?).map_err(in_file)?
             }
             ImportFormat::LiggghtsDump => {
                 crate::pipeline::error::positive("length_scale", params.length_scale)?;
                 let s = params.length_scale;
-                let (ids, c, r, b) = parse_liggghts_dump(&text).map_err(in_file)?;
-                let c = c.into_iter().map(|p| [(p[0] - b[0]) * s, (p[1] - b[2]) * s, (p[2] - b[4]) * s]).collect();
-                let r = r.into_iter().map(|r| r * s).collect();
+                let (mut parsed, b) = parse_liggghts_dump(&text).map_err(in_file)?;
+                parsed.centres = parsed.centres.into_iter().map(|p| [(p[0] - b[0]) * s, (p[1] - b[2]) * s, (p[2] - b[4]) * s]).collect();
+                parsed.radii = parsed.radii.into_iter().map(|r| r * s).collect();
                 let (lx, ly) = ((b[1] - b[0]) * s, (b[3] - b[2]) * s);
                 if !(lx > 0.0 && ly > 0.0) {
                     return Err(invalid("file", format!("box bounds give a box of {lx} × {ly} m")));
                 }
-                finish(ids, c, r, lx, ly).map_err(in_file)?
+                finish(parsed, lx, ly).map_err(in_file)?
             }
         };
         let contact_youngs_modulus_pa = match params.contact_youngs_modulus_pa {
@@ -343,28 +394,31 @@ impl Stage for Import {
                 )
             })?,
         };
-        Ok(ImportConfig { params, content_blake3: blake3::hash(&bytes).to_hex().to_string(), contact_youngs_modulus_pa, bed })
+        Ok(ImportConfig { params, content_blake3: blake3::hash(&bytes).to_hex().to_string(), contact_youngs_modulus_pa, bed, temperatures_k })
     }
 
     fn run(cfg: &ImportConfig, io: &mut StageIo<'_>) -> Result<Report, StageError> {
         let b = &cfg.bed;
-        io.output(
-            &PARTICLES,
-            build(
-                &PARTICLES,
-                vec![
-                    Column::U32(b.ids.clone()),
-                    Column::F64(b.centres_m.iter().map(|c| c.x).collect()),
-                    Column::F64(b.centres_m.iter().map(|c| c.y).collect()),
-                    Column::F64(b.centres_m.iter().map(|c| c.z).collect()),
-                    Column::F64(b.radii_m.clone()),
-                ],
-            )?,
-        )?;
+        let mut columns = vec![
+            Column::U32(b.ids.clone()),
+            Column::F64(b.centres_m.iter().map(|c| c.x).collect()),
+            Column::F64(b.centres_m.iter().map(|c| c.y).collect()),
+            Column::F64(b.centres_m.iter().map(|c| c.z).collect()),
+            Column::F64(b.radii_m.clone()),
+        ];
+        let slot = match &cfg.temperatures_k {
+            Some(t) => {
+                columns.push(Column::F64(t.clone()));
+                &PARTICLES_WITH_TEMPERATURE
+            }
+            None => &PARTICLES,
+        };
+        io.output(slot, build(slot, columns)?)?;
         let f = |v: f64| Column::F64(vec![v]);
         io.output(&DOMAIN, build(&DOMAIN, vec![f(b.periodic.box_x_m), f(b.periodic.box_y_m), f(cfg.contact_youngs_modulus_pa)])?)?;
         let mut report = Report::new();
         report.insert("particles".into(), Value::from(b.ids.len()));
+        report.insert("temperatures".into(), Value::from(cfg.temperatures_k.is_some()));
         Ok(report)
     }
 }
@@ -375,10 +429,11 @@ mod tests {
 
     #[test]
     fn csv_units_come_from_the_header() {
-        let (ids, c, r) = parse_csv("# a bed\nparticle_id,x_um,y_um,z_mm,radius_um\n3,10,20,0.05,25\n1,1,2,0.03,20\n").unwrap();
-        assert_eq!(ids, vec![3, 1]);
-        assert_eq!(c[0], [10e-6, 20e-6, 0.05e-3]);
-        assert_eq!(r, vec![25e-6, 20e-6]);
+        let p = parse_csv("# a bed\nparticle_id,x_um,y_um,z_mm,radius_um\n3,10,20,0.05,25\n1,1,2,0.03,20\n").unwrap();
+        assert_eq!(p.ids, vec![3, 1]);
+        assert_eq!(p.centres[0], [10e-6, 20e-6, 0.05e-3]);
+        assert_eq!(p.radii, vec![25e-6, 20e-6]);
+        assert_eq!(p.temperatures_k, None);
         assert!(parse_csv("particle_id,x,y,z,radius\n1,1,1,1,1\n").is_err(), "unitless columns are refused");
         assert!(parse_csv("particle_id,x_m,y_m,z_m,radius_m\n1,0,0,nan,1\n").is_err());
     }
@@ -387,21 +442,50 @@ mod tests {
     fn dump_last_snapshot_and_diameter() {
         let dump = "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n1\nITEM: BOX BOUNDS pp pp fm\n0 1\n0 1\n0 1\nITEM: ATOMS id type x y z radius\n1 1 0.5 0.5 0.5 0.1\n\
                     ITEM: TIMESTEP\n100\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp fm\n-1e-3 1e-3\n0 2e-3\n-5e-4 2e-3\nITEM: ATOMS id type x y z diameter\n7 1 0 1e-3 0 6e-5\n2 1 -9e-4 1e-4 1e-4 5e-5\n";
-        let (ids, c, r, b) = parse_liggghts_dump(dump).unwrap();
-        assert_eq!(ids, vec![7, 2]);
-        assert_eq!(r, vec![3e-5, 2.5e-5]);
+        let (p, b) = parse_liggghts_dump(dump).unwrap();
+        assert_eq!(p.ids, vec![7, 2]);
+        assert_eq!(p.radii, vec![3e-5, 2.5e-5]);
         assert_eq!(b, [-1e-3, 1e-3, 0.0, 2e-3, -5e-4, 2e-3]);
-        assert_eq!(c[1], [-9e-4, 1e-4, 1e-4]);
-        let bed = finish(ids, c, r, 2e-3, 2e-3).unwrap();
+        assert_eq!(p.centres[1], [-9e-4, 1e-4, 1e-4]);
+        assert_eq!(p.temperatures_k, None);
+        let (bed, t) = finish(p, 2e-3, 2e-3).unwrap();
+        assert_eq!(t, None);
         assert_eq!(bed.ids, vec![2, 7]);
         assert!(bed.centres_m.iter().all(|p| (0.0..2e-3).contains(&p.x) && (0.0..2e-3).contains(&p.y)));
     }
 
     #[test]
     fn bad_beds_are_refused() {
-        assert!(finish(vec![], vec![], vec![], 1.0, 1.0).is_err());
-        assert!(finish(vec![1], vec![[0.0; 3]], vec![-1.0], 1.0, 1.0).is_err());
-        assert!(finish(vec![1, 1], vec![[0.0; 3]; 2], vec![0.1; 2], 1.0, 1.0).is_err());
-        assert!(finish(vec![1], vec![[0.0; 3]], vec![0.6], 1.0, 1.0).is_err());
+        let bed = |ids: Vec<u32>, centres: Vec<[f64; 3]>, radii: Vec<f64>| ParsedBed { ids, centres, radii, temperatures_k: None };
+        assert!(finish(bed(vec![], vec![], vec![]), 1.0, 1.0).is_err());
+        assert!(finish(bed(vec![1], vec![[0.0; 3]], vec![-1.0]), 1.0, 1.0).is_err());
+        assert!(finish(bed(vec![1, 1], vec![[0.0; 3]; 2], vec![0.1; 2]), 1.0, 1.0).is_err());
+        assert!(finish(bed(vec![1], vec![[0.0; 3]], vec![0.6]), 1.0, 1.0).is_err());
+    }
+
+    #[test]
+    fn temperatures_follow_the_id_order_in_both_formats() {
+        let p = parse_csv("particle_id,x_um,y_um,z_um,radius_um,temperature_c\n3,10,20,50,25,200\n1,1,2,30,20,170\n").unwrap();
+        assert_eq!(p.temperatures_k, Some(vec![473.15, 443.15]));
+        let (bed, t) = finish(p, 1e-3, 1e-3).unwrap();
+        assert_eq!(bed.ids, vec![1, 3]);
+        assert_eq!(t, Some(vec![443.15, 473.15]));
+        let dump = "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp fm\n0 1e-3\n0 1e-3\n0 1e-3\nITEM: ATOMS id type x y z radius f_Temp\n\
+                    5 1 1e-4 1e-4 3e-5 3e-5 500.5\n2 1 5e-4 5e-4 3e-5 3e-5 450.0\n";
+        let (p, _) = parse_liggghts_dump(dump).unwrap();
+        assert_eq!(p.temperatures_k, Some(vec![500.5, 450.0]));
+        let (_, t) = finish(p, 1e-3, 1e-3).unwrap();
+        assert_eq!(t, Some(vec![450.0, 500.5]));
+    }
+
+    #[test]
+    fn bad_temperatures_name_the_line_value_and_range() {
+        for (t, bad) in [("-3", "-3"), ("0", "0"), ("nan", "nan")] {
+            let e = parse_csv(&format!("particle_id,x_m,y_m,z_m,radius_m,temperature_k\n1,0,0,1e-5,1e-5,450\n2,1e-4,0,1e-5,1e-5,{t}\n")).unwrap_err().to_string();
+            assert!(e.contains("line 3") && e.contains("temperature_k") && (e.contains("(0, inf) K") || e.contains("finite")), "{bad}: {e}");
+        }
+        let dump = "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n1\nITEM: BOX BOUNDS pp pp fm\n0 1\n0 1\n0 1\nITEM: ATOMS id x y z radius f_Temp[0]\n1 0.5 0.5 0.5 0.1 -1\n";
+        let e = parse_liggghts_dump(dump).unwrap_err().to_string();
+        assert!(e.contains("f_Temp[0]") && e.contains("-1") && e.contains("(0, inf) K"), "{e}");
     }
 }

@@ -12,7 +12,7 @@ fn schema(fields: &[(&str, DataType)]) -> SchemaRef {
 /// One row per particle, sorted by id.
 pub const PARTICLES: Slot = Slot {
     name: "particles",
-    doc: "packed bed: particle_id, centre x/y/z and radius, sorted by id",
+    doc: "packed bed: particle_id, centre x/y/z and radius, sorted by id (from `import` of a file with temperatures, a sixth column `temperature_k` (Float64), each particle's temperature)",
     optional: false,
     schema: || {
         schema(&[
@@ -23,6 +23,23 @@ pub const PARTICLES: Slot = Slot {
             ("radius_m", DataType::Float64),
         ])
     },
+};
+
+/// The `particles` artifact with its optional column `temperature_k`: the
+/// same slot (name), written by `import` when the bed file carries a
+/// temperature per particle.
+pub const PARTICLES_WITH_TEMPERATURE: Slot = Slot {
+    schema: || {
+        schema(&[
+            ("particle_id", DataType::UInt32),
+            ("x_m", DataType::Float64),
+            ("y_m", DataType::Float64),
+            ("z_m", DataType::Float64),
+            ("radius_m", DataType::Float64),
+            ("temperature_k", DataType::Float64),
+        ])
+    },
+    ..PARTICLES
 };
 
 /// Bulk optical constants, one row.
