@@ -4,6 +4,7 @@
 mod beds;
 pub mod csv;
 pub mod curves;
+pub mod liggghts;
 pub mod png;
 pub mod render;
 pub mod scenes;
@@ -11,6 +12,7 @@ mod study_convergence;
 mod study_depth;
 mod study_heat_analytic;
 mod study_heat_bed;
+mod study_heat_liggghts;
 mod study_heat_schemes;
 mod study_layers;
 mod study_optics;

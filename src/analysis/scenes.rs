@@ -207,12 +207,15 @@ impl<'a> Runner<'a> {
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| syntax(&base_path, e))?;
         let over: toml::Table = toml::from_str(&spec.overrides).map_err(|e| syntax(Path::new(&spec.name), e))?;
         merge(&mut table, &over);
-        // Re-anchor the material file at its absolute location.
-        if let Some(toml::Value::Table(m)) = table.get_mut("material") {
-            if let Some(rel) = m.get("file").and_then(|f| f.as_str()).map(str::to_string) {
-                let p = self.scene_dir.join(&rel);
-                let abs = std::fs::canonicalize(&p).map_err(Self::io(&p))?;
-                m.insert("file".into(), toml::Value::String(abs.to_string_lossy().into_owned()));
+        // Re-anchor the material file and an imported bed at their absolute
+        // locations (paths never enter a cache key: the bed's content does).
+        for section in ["material", "import"] {
+            if let Some(toml::Value::Table(m)) = table.get_mut(section) {
+                if let Some(rel) = m.get("file").and_then(|f| f.as_str()).map(str::to_string) {
+                    let p = self.scene_dir.join(&rel);
+                    let abs = std::fs::canonicalize(&p).map_err(Self::io(&p))?;
+                    m.insert("file".into(), toml::Value::String(abs.to_string_lossy().into_owned()));
+                }
             }
         }
         std::fs::create_dir_all(&self.derived_dir).map_err(Self::io(&self.derived_dir))?;

@@ -319,6 +319,7 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_heat_bed::BedConductivity>,
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,
+    run_section::<super::study_heat_liggghts::AgainstLiggghts>,
 ];
 
 /// Rebuilds the study into `out_dir` (`figures/`, `tables/`, `VALIDATION.md`)

@@ -727,7 +727,8 @@ pub struct Heat;
 
 impl Stage for Heat {
     const NAME: &'static str = "heat";
-    const VERSION: u32 = 1;
+    /// 2: a scan of zero laser power no longer limits the step.
+    const VERSION: u32 = 2;
     type Config = HeatConfig;
 
     fn inputs() -> &'static [Slot] {

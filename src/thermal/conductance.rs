@@ -71,10 +71,13 @@ pub enum ContactRadiusModel {
     /// Hertz a = √(R* δ) of the simulated overlap, corrected to the real
     /// modulus at equal force: a_real = a_soft (E*_sim/E*_real)^{1/3}
     /// ([`crate::dem::material::real_contact_radius_from_overlap_m`]). This is
-    /// the correction of LIGGGHTS `area_correction yes`, which scales the
-    /// overlap by (E*_sim/E*_real)^{2/3} (the inverse of the Hertz
-    /// stress–strain exponent 3/2) before computing the area: the same
-    /// a_real, since a² = R* δ.
+    /// the correction LIGGGHTS `area_correction yes` applies to the overlap,
+    /// (E*_sim/E*_real)^{2/3} (the inverse of the Hertz stress–strain
+    /// exponent 3/2), but LIGGGHTS then takes the intersection circle of the
+    /// corrected overlap ([`ContactRadiusModel::Lens`]), a² ≈ 2 R* δ for equal
+    /// spheres, where this takes the Hertz a² = R* δ: the LIGGGHTS-corrected
+    /// radius is √2 times this one for small overlaps
+    /// ([`crate::analysis::liggghts::area_correction_ratio`]).
     HertzCorrected { simulation_modulus_pa: f64, real_modulus_pa: f64 },
     /// The radius of the circle where the two spheres' surfaces intersect
     /// (LIGGGHTS `area_correction no`): a² = −(d−r_i−r_j)(d+r_i−r_j)(d−r_i+r_j)(d+r_i+r_j)/(4d²).

@@ -60,9 +60,10 @@ impl LaserSource {
         self.keyframes.last().map_or(0.0, |k| k.time_s)
     }
 
-    /// The largest step allowed at time `t` (infinite once the beam is off).
+    /// The largest step allowed at time `t` (infinite once the beam is off,
+    /// and throughout for a beam of zero power: there is nothing to resolve).
     pub fn step_limit_s(&self, t_s: f64) -> f64 {
-        if t_s < self.end_time_s() { self.max_step_s } else { f64::INFINITY }
+        if self.power_w > 0.0 && t_s < self.end_time_s() { self.max_step_s } else { f64::INFINITY }
     }
 
     /// Total energy the pass delivers to the particles [J].
@@ -102,6 +103,16 @@ impl LaserSource {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_beam_of_zero_power_does_not_limit_the_step() {
+        let pos = [[0.0, 0.0], [1e-5, 0.0]];
+        let on = LaserSource::scan(1.0, 1.0, 1e-4, &pos, vec![Vec::new(); 2]).unwrap();
+        let off = LaserSource::scan(0.0, 1.0, 1e-4, &pos, vec![Vec::new(); 2]).unwrap();
+        assert_eq!(on.step_limit_s(0.0), 1e-5);
+        assert_eq!(off.step_limit_s(0.0), f64::INFINITY);
+        assert_eq!(on.step_limit_s(1.0), f64::INFINITY);
+    }
 
     /// Validation: any split of the pass into steps delivers P × ∫A dt,
     /// the trapezoid sum over the positions (computed here by hand).
