@@ -73,7 +73,9 @@ fn heat_conduction_agrees_with_liggghts_particle_by_particle() {
                 fresh.into_iter().map(|s| (s.step as f64 * dt, s.ids, s.temperatures_k)).collect();
             let again = liggghts::compare(&fresh, &stored).unwrap();
             let worst = again.rows.iter().map(|r| r.max_over_span).fold(0.0, f64::max);
-            assert!(worst <= 1e-12, "LIGGGHTS rerun differs from the stored series by {worst} of the span");
+            // Bit-identical on the machine that made it (1 rank); 1e-10 leaves
+            // room for another build of LIGGGHTS (FMA contraction).
+            assert!(worst <= 1e-10, "LIGGGHTS rerun differs from the stored series by {worst} of the span");
             eprintln!("path: LIGGGHTS {} rerun (matches the stored series to {worst:.1e} of the span)", exe.display());
             fresh
         }
