@@ -10,7 +10,7 @@ use super::contact::{
 };
 use super::material::{GranularMaterial, effective_modulus_pa, rayleigh_time_step_s};
 use super::params::PackParams;
-use super::system::{Contact, ContactModel, ParticleInit, Simulation, SystemConfig};
+use super::system::{Contact, ContactModel, ParticleInit, Simulation, SystemCheckpoint, SystemConfig};
 use crate::geometry::{AxisNeighbours, CellGrid, PeriodicBox};
 use super::vec3::Vec3;
 use super::DemError;
@@ -129,6 +129,8 @@ trait Stepper: Send {
     fn state_by_id(&self) -> Vec<super::system::ParticleState>;
     fn masses_kg(&self) -> &[f64];
     fn contacts(&self) -> Vec<Contact>;
+    fn checkpoint(&self) -> SystemCheckpoint;
+    fn restore(&mut self, c: &SystemCheckpoint) -> Result<(), DemError>;
 }
 
 impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Stepper for Simulation<N, T, R, C> {
@@ -167,6 +169,12 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Stepper for 
     }
     fn contacts(&self) -> Vec<Contact> {
         Simulation::contacts(self)
+    }
+    fn checkpoint(&self) -> SystemCheckpoint {
+        Simulation::checkpoint(self)
+    }
+    fn restore(&mut self, c: &SystemCheckpoint) -> Result<(), DemError> {
+        Simulation::restore(self, c)
     }
 }
 
@@ -358,14 +366,119 @@ fn setup(params: &PackParams, material: &GranularMaterial) -> Result<Setup, DemE
 /// that many steps are integrated and the flag tells whether the bed was
 /// settled at the end. A blow-up is an error ([`DemError::BlowUp`]).
 pub fn deposit(params: &PackParams, material: &GranularMaterial, progress: &mut dyn FnMut(Progress)) -> Result<PackResult, DemError> {
+    deposit_with_checkpoints(params, material, progress, &mut NoCheckpoints)
+}
+
+/// The state of a deposition at a settling check, from which it continues
+/// bit-identically ([`deposit_with_checkpoints`]): the integrator's state and
+/// the settling test's.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepositCheckpoint {
+    pub system: SystemCheckpoint,
+    pub settling: SettlingState,
+}
+
+/// The settling test's memory between checks ([`deposit`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SettlingState {
+    /// Whether the bed has moved faster than the speed threshold yet.
+    pub moved: bool,
+    /// Start of the current quiet stretch (s).
+    pub quiet_since_s: Option<f64>,
+    /// The first check of the current settled stretch (s).
+    pub settled_at_s: Option<f64>,
+}
+
+/// Where a deposition keeps its checkpoints (the `pack` stage's store
+/// handle); [`NoCheckpoints`] keeps none.
+pub trait DepositCheckpoints {
+    /// A saved state to continue from, if any.
+    fn resume(&mut self) -> Option<DepositCheckpoint>;
+    /// The saved state does not fit this deposition (`why`); it starts over.
+    fn rejected(&mut self, why: &str);
+    /// Whether to save at this settling check.
+    fn due(&mut self, step_count: u64) -> bool;
+    /// Saves `state`; `last` marks the final state of a run stopped at its
+    /// time limit, from which a run with a longer limit continues.
+    fn save(&mut self, state: &DepositCheckpoint, last: bool);
+}
+
+/// No checkpoints: [`deposit`].
+pub struct NoCheckpoints;
+
+impl DepositCheckpoints for NoCheckpoints {
+    fn resume(&mut self) -> Option<DepositCheckpoint> {
+        None
+    }
+    fn rejected(&mut self, _: &str) {}
+    fn due(&mut self, _: u64) -> bool {
+        false
+    }
+    fn save(&mut self, _: &DepositCheckpoint, _: bool) {}
+}
+
+/// Whether a deposition of `params` with time step `dt` passes through the
+/// check of `c` as a state to continue from: checks come every
+/// `settle_check_interval_steps` steps, and the run must not have stopped at
+/// the check before (at or past its time limit; a settled check stops every
+/// run of the same trajectory alike, so none is saved).
+fn resumable(params: &PackParams, dt: f64, c: &DepositCheckpoint) -> Result<(), String> {
+    let interval = params.settle_check_interval_steps as u64;
+    let step = c.system.step_count;
+    if step == 0 || step % interval != 0 {
+        return Err(format!("step {step} is not a settling check (every {interval} steps)"));
+    }
+    if let Some(n) = params.fixed_step_count {
+        return if step < n { Ok(()) } else { Err(format!("step {step} is not before the fixed step count {n}")) };
+    }
+    // Time at the previous check, as the integrator computes it.
+    let previous = (step - interval) as f64 * dt;
+    if step > interval && previous >= params.max_simulated_time_s {
+        return Err(format!("saved at {:e} s, past this run's time limit {:e} s", step as f64 * dt, params.max_simulated_time_s));
+    }
+    Ok(())
+}
+
+/// [`deposit`], continuing from `checkpoints`' saved state when it has one
+/// and saving states there when they are due. The result is bit-identical
+/// to that of an uninterrupted run whatever the checkpoints: a state is saved
+/// only at a settling check and restored whole (the integrator's memory
+/// order and Verlet reference positions included), and the checks' updates
+/// of the settling state are idempotent, so the check a run resumes at is
+/// evaluated once more with the same outcome.
+pub fn deposit_with_checkpoints(
+    params: &PackParams,
+    material: &GranularMaterial,
+    progress: &mut dyn FnMut(Progress),
+    checkpoints: &mut dyn DepositCheckpoints,
+) -> Result<PackResult, DemError> {
     let mut s = setup(params, material)?;
+    let mut settling = SettlingState::default();
+    let mut resumed = false;
+    if let Some(c) = checkpoints.resume() {
+        match resumable(params, s.time_step_s, &c).and_then(|()| s.stepper.restore(&c.system).map_err(|e| e.to_string())) {
+            Ok(()) => {
+                settling = c.settling;
+                resumed = true;
+                tracing::info!(step_count = c.system.step_count, "pack: resumed from the checkpoint at step {}", c.system.step_count);
+            }
+            Err(why) => {
+                checkpoints.rejected(&why);
+                // A failed restore may leave the system half replaced.
+                s = setup(params, material)?;
+            }
+        }
+    }
     let sim = &mut s.stepper;
     let weight: f64 = sim.masses_kg().iter().sum::<f64>() * params.gravity_m_per_s2;
     let interval = params.settle_check_interval_steps as u64;
-    let (mut moved, mut quiet_since, mut settled_at) = (false, None::<f64>, None::<f64>);
+    let SettlingState { mut moved, quiet_since_s: mut quiet_since, settled_at_s: mut settled_at } = settling;
     let (settled, settle_time, final_speed) = loop {
-        let steps = params.fixed_step_count.map_or(interval, |n| interval.min(n - sim.step_count()));
-        sim.run(steps)?;
+        // A resumed run starts at the check it was saved at.
+        if !std::mem::take(&mut resumed) {
+            let steps = params.fixed_step_count.map_or(interval, |n| interval.min(n - sim.step_count()));
+            sim.run(steps)?;
+        }
         let t = sim.time_s();
         let v_max = sim.max_speed_m_per_s();
         let ke_per_weight = sim.kinetic_energy_j() / weight;
@@ -385,10 +498,21 @@ pub fn deposit(params: &PackParams, material: &GranularMaterial, progress: &mut 
             Some(n) => sim.step_count() >= n,
             None => settled || t >= params.max_simulated_time_s,
         };
+        let state = |sim: &Box<dyn Stepper>| DepositCheckpoint {
+            system: sim.checkpoint(),
+            settling: SettlingState { moved, quiet_since_s: quiet_since, settled_at_s: settled_at },
+        };
         if !done {
+            if checkpoints.due(sim.step_count()) {
+                checkpoints.save(&state(sim), false);
+            }
             continue;
         }
         if !settled {
+            // Stopped at the time limit: a longer limit continues from here.
+            if params.fixed_step_count.is_none() {
+                checkpoints.save(&state(sim), true);
+            }
             if params.require_settled {
                 return Err(DemError::NotSettled {
                     max_simulated_time_s: t,

@@ -30,7 +30,10 @@ pub mod system;
 pub mod vec3;
 
 pub use analysis::ProfileBin;
-pub use deposit::{DepositionBench, PackResult, PackedParticle, PackingSummary, Progress, deposit};
+pub use deposit::{
+    DepositCheckpoint, DepositCheckpoints, DepositionBench, NoCheckpoints, PackResult, PackedParticle, PackingSummary, Progress, SettlingState, deposit,
+    deposit_with_checkpoints,
+};
 pub use material::GranularMaterial;
 pub use params::PackParams;
 pub use size::{LognormalSize, SizeBasis, SizeDistribution, TabulatedSize};

@@ -130,6 +130,37 @@ pub struct Contact {
     pub overlap_m: f64,
 }
 
+/// The complete state of a [`Simulation`] ([`Simulation::checkpoint`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SystemCheckpoint {
+    /// Steps taken.
+    pub step_count: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Neighbour-list builds so far.
+    pub neighbour_rebuilds: u64,
+    /// Every per-particle column, in slot (memory) order.
+    pub particles: ParticleColumns,
+    /// Positions at the last neighbour-list build (m), in slot order.
+    pub reference_position_m: Vec<Vec3>,
+    /// The spring histories of the listed pairs whose springs are not all
+    /// +0.0, in list order.
+    pub pairs: Vec<PairSpring>,
+}
+
+/// The spring history of one listed pair, by slot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairSpring {
+    /// The owner i (the lower slot).
+    pub owner_slot: u32,
+    /// The partner j > i.
+    pub partner_slot: u32,
+    /// Tangential spring, oriented from the owner.
+    pub spring: TangentialSpring,
+    /// Rolling spring torque (N m), oriented from the owner.
+    pub roll_n_m: Vec3,
+}
+
 /// Pair storage of the particles `first..end` (their pairs with larger partners).
 #[derive(Default)]
 struct PairChunk {
@@ -185,15 +216,20 @@ struct NeighbourList {
 /// quantity joins the spatial sort by its one line here.
 macro_rules! particle_columns {
     ($( $(#[$m:meta])* $name:ident : $ty:ty ),* $(,)?) => {
-        /// Per-particle state of a [`Simulation`], indexed by slot.
-        #[derive(Default)]
-        struct ParticleColumns {
-            $( $(#[$m])* $name: Vec<$ty>, )*
+        /// Per-particle state of a [`Simulation`], indexed by slot. Public
+        /// as a [`SystemCheckpoint`] carries it whole.
+        #[derive(Clone, Debug, Default, PartialEq)]
+        pub struct ParticleColumns {
+            $( $(#[$m])* pub $name: Vec<$ty>, )*
         }
         impl ParticleColumns {
             /// New slot `k` takes old slot `order[k]`, in every column.
             fn permute(&mut self, order: &[u32]) {
                 $( permute_column(&mut self.$name, order); )*
+            }
+            /// Whether every column has `n` entries.
+            fn all_of_len(&self, n: usize) -> bool {
+                true $( && self.$name.len() == n )*
             }
         }
     };
@@ -389,8 +425,9 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Simulation<N
         DemError::BlowUp { particle_id: self.particles.id.get(particle).copied().unwrap_or(particle as u32), time_s: self.time_s, cause }
     }
 
-    /// Rebuilds the cell grid and the Verlet list, carrying spring histories over.
-    fn rebuild(&mut self) -> Result<(), DemError> {
+    /// Builds the cell grid of the current positions and bins the particles
+    /// in it (`list.cells`); a particle far from the bed is a blow-up.
+    fn bin(&mut self) -> Result<(), DemError> {
         let n = self.particles.position_m.len();
         if let Some(i) = self.particles.position_m.iter().position(|p| !p.is_finite()) {
             return Err(self.blowup(i, format!("non-finite position {:?}", self.particles.position_m[i])));
@@ -410,6 +447,12 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Simulation<N
         }
         self.list.grid = grid;
         self.list.cells.rebuild(&grid, &self.particles.position_m);
+        Ok(())
+    }
+
+    /// Rebuilds the cell grid and the Verlet list, carrying spring histories over.
+    fn rebuild(&mut self) -> Result<(), DemError> {
+        self.bin()?;
         // Save the histories of the current contacts under their id pairs.
         self.save_histories();
         // Spatial sort: renumber the slots in cell order (increasing old slot
@@ -418,6 +461,16 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Simulation<N
             let list = &mut self.list;
             self.particles.permute(&list.cells.entries);
         }
+        self.build_pairs();
+        Ok(())
+    }
+
+    /// Lists the pairs of the binned particles (slots in cell order), their
+    /// spring histories looked up by id pair, the reverse index, and takes
+    /// the current positions as the reference of the skin test.
+    fn build_pairs(&mut self) {
+        let n = self.particles.position_m.len();
+        let (lx, ly) = (self.config.box_x_m, self.config.box_y_m);
         let grid = &self.list.grid;
         let start = &self.list.cells.start;
         let history = &self.list.history;
@@ -496,7 +549,6 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Simulation<N
         list.reference_position.clear();
         list.reference_position.extend_from_slice(&self.particles.position_m);
         list.rebuilds += 1;
-        Ok(())
     }
 
     /// Stores the non-zero spring histories of the listed pairs by id pair.
@@ -619,6 +671,99 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw> Simulation<N
         if let Some((i, cause)) = first_error {
             return Err(self.blowup(i, cause));
         }
+        Ok(())
+    }
+
+    /// The complete integrator state, for a bit-identical resume
+    /// ([`Simulation::restore`]): every particle column in the current memory
+    /// (slot) order, the reference positions of the Verlet skin test (which
+    /// fix the pair list and the rebuild schedule), the spring histories of
+    /// the listed pairs, the step count, the time and the rebuild count. The
+    /// neighbour list, cell grid and pair forces are scratch, rebuilt.
+    pub fn checkpoint(&self) -> SystemCheckpoint {
+        let mut pairs = Vec::new();
+        for ch in &self.list.chunks {
+            for i in ch.first..ch.end {
+                let li = i - ch.first;
+                for k in ch.start[li] as usize..ch.start[li + 1] as usize {
+                    let (spring, roll) = (ch.spring[k], ch.roll_n_m[k]);
+                    // Bit patterns, so a −0.0 is kept; a pair left out is +0.0.
+                    let zero = [spring.slip_m.x, spring.slip_m.y, spring.slip_m.z, spring.twist_rad, roll.x, roll.y, roll.z]
+                        .iter()
+                        .all(|v| v.to_bits() == 0);
+                    if !zero {
+                        pairs.push(PairSpring { owner_slot: i as u32, partner_slot: ch.partner[k], spring, roll_n_m: roll });
+                    }
+                }
+            }
+        }
+        SystemCheckpoint {
+            step_count: self.steps,
+            time_s: self.time_s,
+            neighbour_rebuilds: self.list.rebuilds,
+            particles: self.particles.clone(),
+            reference_position_m: self.list.reference_position.clone(),
+            pairs,
+        }
+    }
+
+    /// Replaces the state by `c`, a [`Simulation::checkpoint`] of a system
+    /// with the same particles, model and configuration; the next steps are
+    /// then bit-identical to those of the system that was checkpointed. The
+    /// pair list is rebuilt at the reference positions in the saved slot
+    /// order, which is the cell order of those positions (the spatial sort of
+    /// the last rebuild), so the pairs, their order and hence every sum come
+    /// out as before. A checkpoint that does not fit this system is an error
+    /// (and leaves the system unusable: build a new one).
+    pub fn restore(&mut self, c: &SystemCheckpoint) -> Result<(), DemError> {
+        let n = self.particles.id.len();
+        let bad = |what: String| DemError::InvalidParameter { key: "checkpoint".into(), value: what, allowed: "the state of this system".into() };
+        if !c.particles.all_of_len(n) || c.reference_position_m.len() != n {
+            return Err(bad(format!("particle columns not all of length {n}")));
+        }
+        // Same particles: the radius of each id is this system's.
+        let mut radius_by_id = vec![f64::NAN; n];
+        for (&id, &r) in self.particles.id.iter().zip(&self.particles.radius_m) {
+            radius_by_id[id as usize] = r;
+        }
+        let mut seen = vec![false; n];
+        for (k, (&id, &r)) in c.particles.id.iter().zip(&c.particles.radius_m).enumerate() {
+            let ok = (id as usize) < n && !std::mem::replace(&mut seen[id as usize], true);
+            if !ok || r.to_bits() != radius_by_id[id as usize].to_bits() {
+                return Err(bad(format!("slot {k}: id {id} radius {r:e} m does not match")));
+            }
+        }
+        let finite = |v: &[Vec3]| v.iter().all(|p| p.is_finite());
+        let cp = &c.particles;
+        if !(finite(&cp.position_m) && finite(&cp.velocity_m_per_s) && finite(&cp.angular_velocity_rad_per_s) && finite(&c.reference_position_m)) {
+            return Err(bad("non-finite state".into()));
+        }
+        self.particles = c.particles.clone();
+        // The pair list of the reference positions, without renumbering.
+        self.particles.position_m = c.reference_position_m.clone();
+        self.bin()?;
+        if self.list.cells.entries.iter().enumerate().any(|(k, &e)| e as usize != k) {
+            return Err(bad("slot order is not the cell order of the reference positions".into()));
+        }
+        self.list.history = HistoryStore::default();
+        self.build_pairs();
+        self.particles.position_m = c.particles.position_m.clone();
+        for p in &c.pairs {
+            let (i, j) = (p.owner_slot as usize, p.partner_slot);
+            let Some(ch) = self.list.chunks.get_mut(i / CHUNK).filter(|_| i < n) else {
+                return Err(bad(format!("pair owner slot {i}")));
+            };
+            let li = i - ch.first;
+            let range = ch.start[li] as usize..ch.start[li + 1] as usize;
+            let Ok(k) = ch.partner[range.clone()].binary_search(&j) else {
+                return Err(bad(format!("pair ({i}, {j}) is not in the neighbour list of the reference positions")));
+            };
+            ch.spring[range.start + k] = p.spring;
+            ch.roll_n_m[range.start + k] = p.roll_n_m;
+        }
+        self.steps = c.step_count;
+        self.time_s = c.time_s;
+        self.list.rebuilds = c.neighbour_rebuilds;
         Ok(())
     }
 

@@ -2,6 +2,7 @@
 //! scene loading and units. It never sees a stage's physics.
 
 pub mod canonical;
+pub mod checkpoint;
 pub mod error;
 pub mod inspect;
 pub mod interrupt;
@@ -21,7 +22,7 @@ pub mod verify;
 pub use error::{EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_RUN_FAILED, Error, ParamError, SceneError, StageError, StoreError};
 pub use material::Material;
 pub use progress::Progress;
-pub use runner::{Mode, Outcome, Status, run_scene};
+pub use runner::{Mode, Outcome, RunOptions, Status, run_scene, run_scene_with};
 pub use scene::Scene;
 pub use stage::{Adapter, ConfigError, DynStage, Report, SceneContext, Slot, Stage, StageIo};
 pub use store::Store;

@@ -9,6 +9,7 @@
 //! an upstream rerun that reproduces the same bytes reruns nothing below it.
 
 use super::canonical;
+use super::checkpoint::{Cadence, Checkpointer};
 use super::error::{Error, StageError, StoreError};
 use super::parquet_io;
 use super::progress::Progress;
@@ -41,14 +42,29 @@ pub fn cache_key_for(
     inputs: &BTreeMap<String, String>,
     pbfsim_version: &str,
 ) -> String {
-    let mut h = blake3::Hasher::new_derive_key("pbfsim cache key v1");
+    merkle_key("pbfsim cache key v1", name, version, &canonical::to_bytes(params), inputs, pbfsim_version)
+}
+
+/// The Merkle key layout shared by cache keys and checkpoint keys
+/// ([`super::checkpoint::checkpoint_key_for`]), each in its own blake3
+/// derive-key `domain`: length-prefixed name, version, canonical parameter
+/// bytes, sorted (slot, input hash) pairs and pbfsim version.
+pub(crate) fn merkle_key(
+    domain: &str,
+    name: &str,
+    version: u32,
+    canonical_params: &[u8],
+    inputs: &BTreeMap<String, String>,
+    pbfsim_version: &str,
+) -> String {
+    let mut h = blake3::Hasher::new_derive_key(domain);
     let mut put = |b: &[u8]| {
         h.update(&(b.len() as u64).to_le_bytes());
         h.update(b);
     };
     put(name.as_bytes());
     put(&version.to_le_bytes());
-    put(&canonical::to_bytes(params));
+    put(canonical_params);
     for (slot, hash) in inputs {
         put(slot.as_bytes());
         put(hash.as_bytes());
@@ -166,8 +182,21 @@ fn lookup(store: &Store, stage: &dyn DynStage, key: &str) -> (Option<RunRecord>,
     (cached, bad)
 }
 
+/// How a run goes about its work, never what it computes: nothing here
+/// enters a key or an artifact.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunOptions {
+    /// When stages that checkpoint ([`super::Stage::trajectory_params`]) save.
+    pub checkpoint: Cadence,
+}
+
 /// Runs (or, in `Mode::Status`, inspects) every stage of the scene's plan.
 pub fn run_scene(scene: &Scene, store: &Store, mode: Mode, progress: &Progress) -> Result<Vec<Outcome>, Error> {
+    run_scene_with(scene, store, mode, progress, &RunOptions::default())
+}
+
+/// [`run_scene`] with explicit [`RunOptions`].
+pub fn run_scene_with(scene: &Scene, store: &Store, mode: Mode, progress: &Progress, options: &RunOptions) -> Result<Vec<Outcome>, Error> {
     // Slot → artifact hash produced (or to be produced) by stages of this run.
     let mut produced: BTreeMap<&'static str, Option<String>> = BTreeMap::new();
     let mut outcomes = Vec::new();
@@ -279,9 +308,25 @@ pub fn run_scene(scene: &Scene, store: &Store, mode: Mode, progress: &Progress) 
         }
         let started = std::time::Instant::now();
         let mut io = StageIo::new(stage.name(), &batches, stage.outputs(), progress);
-        let report = planned.config.run(&mut io)?;
+        if let Some(trajectory) = planned.config.trajectory_params() {
+            io = io.with_checkpoint(Checkpointer::new(store, stage.name(), stage.version(), trajectory, inputs.clone(), options.checkpoint));
+        }
+        let mut report = planned.config.run(&mut io)?;
         let wall_time_s = started.elapsed().as_secs_f64();
-        let outputs = io.into_outputs();
+        let (outputs, checkpointer) = io.finish();
+        let mut reason = reason;
+        if let Some(c) = &checkpointer {
+            // Facts of this run for the record and the terminal, not results.
+            if let Some(step) = c.resumed_from() {
+                report.insert("resumed_from_step".into(), serde_json::Value::from(step));
+                reason = format!("{reason}; resumed from step {step}");
+            }
+            let (saves, save_time_s) = c.saves();
+            if saves > 0 {
+                report.insert("checkpoints_saved".into(), serde_json::Value::from(saves));
+                report.insert("checkpoint_save_time_s".into(), serde_json::Value::from(save_time_s));
+            }
+        }
         let mut hashes = BTreeMap::new();
         for slot in stage.outputs() {
             let Some(batch) = outputs.get(slot.name) else {
@@ -312,6 +357,12 @@ pub fn run_scene(scene: &Scene, store: &Store, mode: Mode, progress: &Progress) 
             report: report.clone(),
         };
         store.put_record(&rec)?;
+        if let Some(c) = checkpointer {
+            // The stage's result is stored: its checkpoint is done with.
+            if let Err(e) = c.finish() {
+                tracing::warn!("{}: checkpoint record not removed: {e}", stage.name());
+            }
+        }
         drop(lock);
         store.set_head(&scene.name, &rec)?;
         for (slot, h) in &hashes {

@@ -1,6 +1,7 @@
 //! The stage abstraction: a pure function from declared input artifacts and
 //! validated parameters to declared output artifacts.
 
+use super::checkpoint::Checkpointer;
 use super::error::{ParamError, StageError, StoreError};
 use super::material::Material;
 use super::progress::Progress;
@@ -83,6 +84,17 @@ pub trait Stage: Send + Sync + 'static {
     fn key_params(cfg: &Self::Config) -> Value {
         serde_json::to_value(cfg).unwrap_or(Value::Null)
     }
+    /// Checkpointing (opt-in; default none): the parameters that determine
+    /// the stage's trajectory, i.e. [`Stage::key_params`] without the pure
+    /// stopping criteria (a time limit) and the post-processing of the final
+    /// state, so a longer rerun of the same trajectory continues from a
+    /// shorter one's checkpoint. With `Some`, `run` gets a checkpoint handle
+    /// ([`StageIo::checkpoint`]) keyed by these, the version and the inputs,
+    /// and must make its result bit-identical whether or not, and wherever,
+    /// it resumed ([`super::checkpoint`]).
+    fn trajectory_params(_cfg: &Self::Config) -> Option<Value> {
+        None
+    }
     fn run(cfg: &Self::Config, io: &mut StageIo<'_>) -> Result<Report, StageError>;
 }
 
@@ -93,6 +105,7 @@ pub struct StageIo<'a> {
     outputs: BTreeMap<&'static str, RecordBatch>,
     declared: &'static [Slot],
     pub progress: &'a Progress,
+    checkpoint: Option<Checkpointer<'a>>,
 }
 
 impl<'a> StageIo<'a> {
@@ -102,7 +115,19 @@ impl<'a> StageIo<'a> {
         declared: &'static [Slot],
         progress: &'a Progress,
     ) -> Self {
-        Self { stage, inputs, outputs: BTreeMap::new(), declared, progress }
+        Self { stage, inputs, outputs: BTreeMap::new(), declared, progress, checkpoint: None }
+    }
+
+    /// Gives the stage a checkpoint handle (the runner does, for a stage
+    /// with [`Stage::trajectory_params`]).
+    pub fn with_checkpoint(mut self, checkpoint: Checkpointer<'a>) -> Self {
+        self.checkpoint = Some(checkpoint);
+        self
+    }
+
+    /// The checkpoint handle of this run, if the stage checkpoints.
+    pub fn checkpoint(&mut self) -> Option<&mut Checkpointer<'a>> {
+        self.checkpoint.as_mut()
     }
 
     /// The verified artifact of an input slot.
@@ -143,6 +168,11 @@ impl<'a> StageIo<'a> {
 
     pub fn into_outputs(self) -> BTreeMap<&'static str, RecordBatch> {
         self.outputs
+    }
+
+    /// The outputs and the checkpoint handle.
+    pub fn finish(self) -> (BTreeMap<&'static str, RecordBatch>, Option<Checkpointer<'a>>) {
+        (self.outputs, self.checkpoint)
     }
 }
 
@@ -218,6 +248,8 @@ pub trait ConfiguredStage: Send + Sync {
     /// The full effective configuration (for `status` and records).
     fn effective(&self) -> Value;
     fn key_params(&self) -> Value;
+    /// [`Stage::trajectory_params`].
+    fn trajectory_params(&self) -> Option<Value>;
     fn run(&self, io: &mut StageIo<'_>) -> Result<Report, StageError>;
 }
 
@@ -265,6 +297,9 @@ impl<S: Stage> ConfiguredStage for Configured<S> {
     }
     fn key_params(&self) -> Value {
         S::key_params(&self.0)
+    }
+    fn trajectory_params(&self) -> Option<Value> {
+        S::trajectory_params(&self.0)
     }
     fn run(&self, io: &mut StageIo<'_>) -> Result<Report, StageError> {
         S::run(&self.0, io)

@@ -4,7 +4,9 @@
 //! - `objects/<blake3>.parquet`: artifacts, each named by the hash of its bytes;
 //! - `records/<key>.json`: one run record per cache key, written last;
 //! - `heads/<scene>/<stage>.json`: the record a scene last used for a stage, only
-//!   to explain *why* a stage reruns (never part of any key).
+//!   to explain *why* a stage reruns (never part of any key);
+//! - `checkpoints/<checkpoint key>.json`: the saved state of a long stage's
+//!   trajectory ([`super::checkpoint`]), its tables ordinary objects.
 //!
 //! Every file is written to a temporary name and renamed into place, so a crash
 //! leaves either the old file or the new one (and, after a kill, at most a
@@ -197,13 +199,15 @@ impl Store {
         read_json(&self.root.join("last").join(format!("{stage}.json")))
     }
 
-    /// Deletes every object no record references; returns the deleted hashes.
+    /// Deletes every object no record (run or checkpoint) references;
+    /// returns the deleted hashes.
     pub fn gc(&self) -> Result<Vec<String>, StoreError> {
         let mut live = std::collections::BTreeSet::new();
         for r in self.records()? {
             live.extend(r.outputs.values().cloned());
             live.extend(r.inputs.values().cloned());
         }
+        live.extend(super::checkpoint::referenced_objects(self)?);
         let mut removed = Vec::new();
         for h in self.object_hashes()? {
             if !live.contains(&h) {
