@@ -87,6 +87,10 @@ enum Command {
         /// No progress bars.
         #[arg(long)]
         quiet: bool,
+        /// Wall time between two checkpoints of a long stage (s); a killed
+        /// run continues from the last one. Never part of a key or a result.
+        #[arg(long, default_value_t = pipeline::checkpoint::DEFAULT_INTERVAL_S)]
+        checkpoint_interval_s: f64,
     },
     /// Say which stages of a scene are fresh or stale, and why, without running.
     #[command(after_help = "Example:\n  pbfsim status stages/example.toml")]
@@ -470,7 +474,10 @@ fn install_interrupt_handler() {
 fn dispatch(cmd: Command) -> Result<(), Error> {
     let registry = pbfsim::stages::registry();
     match cmd {
-        Command::Run { scene, store, threads, json, quiet } => {
+        Command::Run { scene, store, threads, json, quiet, checkpoint_interval_s } => {
+            if !(checkpoint_interval_s >= 0.0 && checkpoint_interval_s.is_finite()) {
+                return Err(Error::Usage(format!("--checkpoint-interval-s {checkpoint_interval_s}: must be a finite number of seconds >= 0")));
+            }
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(n.max(1))
@@ -479,7 +486,8 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
             }
             let scene = Scene::load(&scene, &registry)?;
             let store = Store::open(store.store);
-            let outcomes = pipeline::run_scene(&scene, &store, Mode::Run, &Progress::new(quiet || json))?;
+            let options = pipeline::RunOptions { checkpoint: pipeline::checkpoint::Cadence::every_seconds(checkpoint_interval_s) };
+            let outcomes = pipeline::run_scene_with(&scene, &store, Mode::Run, &Progress::new(quiet || json), &options)?;
             print_outcomes(&outcomes, json);
             if !json {
                 print_heat_summary(&outcomes);

@@ -3,10 +3,15 @@
 //! Parameters are [`PackParams`] (numerics and domain); the grain constants
 //! ([`GranularMaterial`]) come from the scene's material file. Outputs the
 //! `particles` of the settled (and optionally trimmed) bed, its `domain`, the
-//! `packing_summary` and the `packing_profile`.
+//! `packing_summary` and the `packing_profile`. A long deposition checkpoints
+//! ([`checkpoint`]): a killed run, or a rerun with a later time limit,
+//! continues from the saved state with a bit-identical result.
+
+mod checkpoint;
 
 use super::slots::{DOMAIN, PACKING_PROFILE, PACKING_SUMMARY, PARTICLES};
-use crate::dem::{DemError, GranularMaterial, PackParams, deposit};
+use crate::dem::{DemError, GranularMaterial, PackParams, deposit_with_checkpoints};
+use checkpoint::StoreCheckpoints;
 use crate::pipeline::stage::params_from;
 use crate::pipeline::table::{Column, build, from_rows};
 use crate::pipeline::{ConfigError, Material, ParamError, Report, SceneContext, Slot, Stage, StageError, StageIo};
@@ -72,6 +77,94 @@ impl PackConfig {
                 rolling_viscous_damping_ratio: rolling.then_some(rolling_viscous_damping_ratio),
                 cohesion_energy_density_j_per_m3: self.params.cohesion.then_some(cohesion_energy_density_j_per_m3),
             },
+        }
+    }
+}
+
+/// The trajectory of a deposition ([`Stage::trajectory_params`]): the key
+/// without the stopping criteria (`max_simulated_time_s`, `require_settled`)
+/// and the measurements of the final bed (`layer_height_m`,
+/// `profile_bin_height_m`, `bulk_margin_mean_diameters`). Depositions that
+/// differ only in those pass through the same states, so one continues from
+/// another's checkpoint. `fixed_step_count` stays: it changes where the
+/// settling checks fall and whether a settled bed stops.
+#[derive(Serialize)]
+pub struct PackTrajectory<'a> {
+    seed: u64,
+    particle_count: u32,
+    size_distribution: &'a crate::dem::SizeDistribution,
+    box_x_m: f64,
+    box_y_m: f64,
+    softened_youngs_modulus_pa: Option<f64>,
+    time_step_safety: f64,
+    insertion_solid_fraction: f64,
+    insertion_attempts: u32,
+    gravity_m_per_s2: f64,
+    skin_over_min_diameter: f64,
+    settle_max_speed_m_per_s: f64,
+    settle_kinetic_energy_per_weight_m: f64,
+    settle_hold_time_s: f64,
+    settle_check_interval_steps: u32,
+    fixed_step_count: Option<u64>,
+    blowup_speed_m_per_s: f64,
+    cohesion: bool,
+    rolling_resistance: bool,
+    tangential_cap: crate::dem::contact::TangentialCapConvention,
+    material: GranularKey,
+}
+
+impl PackConfig {
+    pub fn trajectory(&self) -> PackTrajectory<'_> {
+        // Exhaustive: a new parameter must be placed here or named as outside the trajectory.
+        let PackParams {
+            seed,
+            particle_count,
+            ref size_distribution,
+            box_x_m,
+            box_y_m,
+            layer_height_m: _,
+            softened_youngs_modulus_pa,
+            time_step_safety,
+            insertion_solid_fraction,
+            insertion_attempts,
+            gravity_m_per_s2,
+            skin_over_min_diameter,
+            settle_max_speed_m_per_s,
+            settle_kinetic_energy_per_weight_m,
+            settle_hold_time_s,
+            settle_check_interval_steps,
+            max_simulated_time_s: _,
+            require_settled: _,
+            fixed_step_count,
+            blowup_speed_m_per_s,
+            cohesion,
+            rolling_resistance,
+            tangential_cap,
+            profile_bin_height_m: _,
+            bulk_margin_mean_diameters: _,
+        } = self.params;
+        PackTrajectory {
+            seed,
+            particle_count,
+            size_distribution,
+            box_x_m,
+            box_y_m,
+            softened_youngs_modulus_pa,
+            time_step_safety,
+            insertion_solid_fraction,
+            insertion_attempts,
+            gravity_m_per_s2,
+            skin_over_min_diameter,
+            settle_max_speed_m_per_s,
+            settle_kinetic_energy_per_weight_m,
+            settle_hold_time_s,
+            settle_check_interval_steps,
+            fixed_step_count,
+            blowup_speed_m_per_s,
+            cohesion,
+            rolling_resistance,
+            tangential_cap,
+            material: self.key().material,
         }
     }
 }
@@ -145,13 +238,19 @@ impl Stage for Pack {
         Ok(PackConfig { params, material })
     }
 
+    fn trajectory_params(cfg: &PackConfig) -> Option<Value> {
+        serde_json::to_value(cfg.trajectory()).ok()
+    }
+
     fn run(cfg: &PackConfig, io: &mut StageIo<'_>) -> Result<Report, StageError> {
-        let bar = io.progress.bar((cfg.params.max_simulated_time_s * 1e6) as u64, "pack");
+        let progress = io.progress;
+        let bar = progress.bar((cfg.params.max_simulated_time_s * 1e6) as u64, "pack");
         bar.set_message("µs simulated");
         let mut on_progress = |p: crate::dem::Progress| {
             bar.set_position((p.simulated_time_s * 1e6) as u64);
         };
-        let result = deposit(&cfg.params, &cfg.material, &mut on_progress)
+        let mut checkpoints = StoreCheckpoints { handle: io.checkpoint() };
+        let result = deposit_with_checkpoints(&cfg.params, &cfg.material, &mut on_progress, &mut checkpoints)
             .map_err(|e| StageError::Physics { stage: Self::NAME.into(), message: e.to_string() })?;
         bar.finish_and_clear();
 
