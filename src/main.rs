@@ -519,8 +519,9 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
                     println!("removed {}", p.display());
                 }
                 let errors = report.errors().count();
+                let checkpoints = if report.checkpoints > 0 { format!(", {} checkpoint(s)", report.checkpoints) } else { String::new() };
                 println!(
-                    "verified {} artifact(s), {} record(s), {} head(s): {}",
+                    "verified {} artifact(s), {} record(s), {} head(s){checkpoints}: {}",
                     report.objects,
                     report.records,
                     report.heads,

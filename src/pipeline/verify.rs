@@ -8,19 +8,24 @@
 //! - every input and output a record names is present and verifies;
 //! - every head (`heads/<scene>/<stage>.json`) and `last/<stage>.json`
 //!   parses and names artifacts that are present;
+//! - every checkpoint record (`checkpoints/<k>.json`) parses, names the key
+//!   `k`, its checkpoint key recomputes from its contents, and every state
+//!   table it names is present and verifies; its tables are not orphans;
 //! - temporary files (`.<name>.<pid>.tmp`) left by a process that died
 //!   before its rename;
 //! - orphans: objects no record references (reported, not an error:
 //!   `pbfsim gc` removes them).
 //!
 //! `--repair` removes what cannot be trusted: corrupt objects, bad records,
-//! records whose artifacts are missing or corrupt, bad heads and dead
+//! records whose artifacts are missing or corrupt, bad heads, bad
+//! checkpoint records (the stage then starts over) and dead
 //! temporary files. It never removes a good artifact, so the next run
 //! recomputes exactly what was removed and serves the rest.
 //!
 //! A temporary file whose writer is still alive (Linux: `/proc/<pid>`
 //! exists) is in flight, not debris; it is reported as such and kept.
 
+use super::checkpoint;
 use super::error::StoreError;
 use super::runner::cache_key_for;
 use super::store::{RunRecord, Store, hash_bytes};
@@ -93,6 +98,8 @@ pub struct VerifyReport {
     pub objects: usize,
     pub records: usize,
     pub heads: usize,
+    /// Checkpoint records.
+    pub checkpoints: usize,
     pub findings: Vec<Finding>,
     /// Files removed by `--repair`.
     pub removed: Vec<PathBuf>,
@@ -221,6 +228,43 @@ pub fn verify(store: &Store, repair: bool) -> Result<VerifyReport, StoreError> {
         rep.heads += 1;
         if let Some(rec) = parse_record(&p, &mut rep.findings) {
             check_artifacts(store, &p, &rec, &good, &mut rep.findings);
+        }
+    }
+
+    for p in checkpoint::record_files(store)? {
+        rep.checkpoints += 1;
+        let rec = match checkpoint::read_record(&p) {
+            Ok(r) => r,
+            Err(message) => {
+                rep.findings.push(Finding::UnreadableRecord { path: p, message });
+                continue;
+            }
+        };
+        referenced.extend(rec.tables.values().cloned());
+        let stem = p.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let recomputed = checkpoint::checkpoint_key_for(&rec.stage, rec.stage_version, &rec.trajectory, &rec.inputs, &rec.pbfsim_version);
+        if rec.key != stem {
+            rep.findings.push(Finding::WrongKey { path: p, message: format!("names checkpoint key {} but is filed as {stem}", rec.key) });
+        } else if recomputed != rec.key {
+            rep.findings.push(Finding::WrongKey {
+                path: p,
+                message: format!("its contents key to checkpoint key {recomputed}, not to its key {}", rec.key),
+            });
+        } else if let Some((table, hash)) = rec.tables.iter().find(|(_, h)| !good.contains(*h)) {
+            let problem = if !is_hash(hash) {
+                "not an artifact hash"
+            } else if store.object_path(hash).exists() {
+                "corrupt"
+            } else {
+                "missing"
+            };
+            rep.findings.push(Finding::BadArtifact {
+                path: p.clone(),
+                role: "checkpoint table".into(),
+                slot: table.clone(),
+                hash: hash.clone(),
+                problem: problem.into(),
+            });
         }
     }
 
@@ -379,6 +423,48 @@ mod tests {
         // Good artifacts survive repair: b's output is now an orphan, not gone.
         assert!(s.verify_object(&b.outputs["out_b"]).is_ok());
         assert!(s.record(&b.key).unwrap().is_none());
+    }
+
+    #[test]
+    fn checkpoint_records_are_verified_their_tables_are_not_orphans_and_repair_removes_bad_ones() {
+        use arrow_array::{Float64Array, RecordBatch};
+        use std::sync::Arc;
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path());
+        let schema = Arc::new(arrow_schema::Schema::new(vec![arrow_schema::Field::new("x_m", arrow_schema::DataType::Float64, false)]));
+        let cadence = checkpoint::Cadence { interval_s: 0.0, every_steps: None, abort_after: None };
+        let save = |trajectory: serde_json::Value, x: f64| {
+            let mut c = checkpoint::Checkpointer::new(&s, "pack", 4, trajectory, BTreeMap::new(), cadence);
+            let t = RecordBatch::try_new(schema.clone(), vec![Arc::new(Float64Array::from(vec![x]))]).unwrap();
+            c.save(&checkpoint::CheckpointState { step: 200, tables: [("t".to_string(), t)].into_iter().collect(), ..Default::default() });
+            let rec = checkpoint::read_record(&checkpoint::record_path(&s, c.key())).unwrap();
+            (checkpoint::record_path(&s, c.key()), rec)
+        };
+        let (good_path, good) = save(serde_json::json!({"a": 1}), 1.0);
+        let r = verify(&s, false).unwrap();
+        assert!(r.is_clean() && r.findings.is_empty(), "a checkpoint's table is not an orphan: {:?}", r.findings);
+        assert_eq!(r.checkpoints, 1);
+
+        // A deleted table, and an edited trajectory.
+        let (gone_path, gone) = save(serde_json::json!({"a": 2}), 2.0);
+        fs::remove_file(s.object_path(&gone.tables["t"])).unwrap();
+        let (edited_path, _) = save(serde_json::json!({"a": 3}), 3.0);
+        let text = fs::read_to_string(&edited_path).unwrap().replace("\"a\": 3", "\"a\": 4");
+        fs::write(&edited_path, text).unwrap();
+        let r = verify(&s, false).unwrap();
+        assert!(!r.is_clean());
+        let k = kinds(&r);
+        assert!(k.contains(&"bad_artifact") && k.contains(&"wrong_key"), "{:?}", r.findings);
+        let text: Vec<String> = r.findings.iter().map(|f| f.to_string()).collect();
+        assert!(text.iter().any(|t| t.contains("checkpoint table t") && t.contains("missing")), "{text:?}");
+
+        let fixed = verify(&s, true).unwrap();
+        assert!(fixed.removed.contains(&gone_path) && fixed.removed.contains(&edited_path), "{:?}", fixed.removed);
+        assert!(verify(&s, false).unwrap().is_clean());
+        assert!(good_path.exists() && s.verify_object(&good.tables["t"]).is_ok(), "a good checkpoint survives repair");
+        // gc keeps a live checkpoint's table.
+        s.gc().unwrap();
+        assert!(s.verify_object(&good.tables["t"]).is_ok());
     }
 
     #[test]
