@@ -5,6 +5,11 @@
 //! uninterrupted run; `pbfsim verify` then finds nothing but the killed
 //! process's temporary files, and after `--repair` nothing at all.
 //!
+//! Stages that checkpoint (`pack`) save every 400 steps in the killed runs
+//! (`PBFSIM_CHECKPOINT_EVERY_STEPS`), so a kill may land while a checkpoint
+//! is written and the next run resumes from the last one; its artifacts are
+//! still those of the uninterrupted run.
+//!
 //! `CRASH_KILLS` kills per stage (3 by default, 20 in `make stress`),
 //! `CRASH_SEED` seeds the kill moments (1 by default).
 
@@ -69,6 +74,9 @@ fn sigkill_at_random_moments_in_every_stage_loses_nothing() {
                 let mut child = Command::new(BIN)
                     .args(run_args(&scene, &store))
                     .env("RAYON_NUM_THREADS", "1")
+                    // Stages that checkpoint do so often, so kills also land
+                    // mid-checkpoint and the rerun resumes from one.
+                    .env("PBFSIM_CHECKPOINT_EVERY_STEPS", "400")
                     .stdout(Stdio::null())
                     .stderr(Stdio::null())
                     .spawn()
