@@ -617,3 +617,154 @@ impl DepositionBench {
         self.stepper.contacts().iter().filter(|c| c.j.is_some()).count() as f64 * 2.0 / self.particle_count as f64
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Keeps every saved state in memory; resumes from `resume_from`.
+    #[derive(Default)]
+    struct Memory {
+        resume_from: Option<DepositCheckpoint>,
+        saved: Vec<(DepositCheckpoint, bool)>,
+        rejected: Vec<String>,
+    }
+
+    impl DepositCheckpoints for Memory {
+        fn resume(&mut self) -> Option<DepositCheckpoint> {
+            self.resume_from.take()
+        }
+        fn rejected(&mut self, why: &str) {
+            self.rejected.push(why.to_string());
+        }
+        fn due(&mut self, _: u64) -> bool {
+            true
+        }
+        fn save(&mut self, state: &DepositCheckpoint, last: bool) {
+            self.saved.push((state.clone(), last));
+        }
+    }
+
+    fn params(max_simulated_time_s: f64) -> PackParams {
+        // A thin bed: a small bulk margin (it only measures the final bed).
+        PackParams { particle_count: 120, box_x_m: 0.3e-3, box_y_m: 0.3e-3, max_simulated_time_s, bulk_margin_mean_diameters: 0.5, ..PackParams::default() }
+    }
+
+    fn material() -> GranularMaterial {
+        GranularMaterial {
+            density_kg_per_m3: 1010.0,
+            youngs_modulus_pa: 1.7e9,
+            poisson_ratio: 0.34,
+            restitution: 0.5,
+            sliding_friction: 0.5,
+            rolling_friction: 0.3,
+            rolling_viscous_damping_ratio: 0.3,
+            cohesion_energy_density_j_per_m3: 2.5e6,
+        }
+    }
+
+    fn run(p: &PackParams, m: &mut Memory) -> PackResult {
+        deposit_with_checkpoints(p, &material(), &mut |_| {}, m).unwrap()
+    }
+
+    /// Debug text: every float by its shortest round-trip form, so equal
+    /// text is bitwise-equal values (−0.0 included).
+    fn text(r: &PackResult) -> String {
+        format!("{r:?}")
+    }
+
+    /// Consistency check (the integrator against itself): a deposition
+    /// resumed from the state saved at any settling check ends bit-identical
+    /// to the uninterrupted one and saves the same states after it.
+    #[test]
+    fn a_deposition_resumed_from_any_check_is_bit_identical() {
+        let p = params(0.004);
+        let mut all = Memory::default();
+        let reference = run(&p, &mut all);
+        assert!(all.saved.len() > 20, "{} checks", all.saved.len());
+        assert!(text(&reference) == text(&deposit(&p, &material(), &mut |_| {}).unwrap()), "saving changes nothing");
+        for k in [0, 7, all.saved.len() / 2, all.saved.len() - 2] {
+            let mut m = Memory { resume_from: Some(all.saved[k].0.clone()), ..Default::default() };
+            let resumed = run(&p, &mut m);
+            assert!(m.rejected.is_empty(), "{:?}", m.rejected);
+            assert_eq!(text(&resumed), text(&reference), "resumed at check {k}");
+            // The resumed run re-saves the check it resumed at, then the same states.
+            assert_eq!(m.saved, all.saved[k..], "states after check {k}");
+        }
+    }
+
+    #[test]
+    fn an_unsettled_bed_continues_under_a_longer_limit_and_a_shorter_one_starts_over() {
+        let short = params(0.003);
+        let mut m = Memory::default();
+        let stopped = run(&short, &mut m);
+        assert!(!stopped.summary.settled);
+        let (last, is_last) = m.saved.last().cloned().unwrap();
+        assert!(is_last, "the final state of a run stopped at its limit is saved as such");
+
+        let long = params(0.005);
+        let mut m = Memory { resume_from: Some(last.clone()), ..Default::default() };
+        let continued = run(&long, &mut m);
+        assert!(m.rejected.is_empty(), "{:?}", m.rejected);
+        assert_eq!(text(&continued), text(&run(&long, &mut Memory::default())));
+
+        let shorter = params(0.002);
+        let mut m = Memory { resume_from: Some(last), ..Default::default() };
+        let restarted = run(&shorter, &mut m);
+        assert_eq!(m.rejected.len(), 1, "past the shorter limit: {:?}", m.rejected);
+        assert_eq!(text(&restarted), text(&run(&shorter, &mut Memory::default())));
+    }
+
+    #[test]
+    fn a_state_that_does_not_fit_is_rejected_and_the_run_starts_over() {
+        let p = params(0.002);
+        let mut all = Memory::default();
+        let reference = run(&p, &mut all);
+        let good = all.saved[3].0.clone();
+        let mut bad = Vec::new();
+        // Two slots swapped: no longer the cell order of the reference positions.
+        let mut c = good.clone();
+        let cols = &mut c.system.particles;
+        let (a, b) = (0, cols.id.len() - 1);
+        cols.id.swap(a, b);
+        cols.radius_m.swap(a, b);
+        cols.position_m.swap(a, b);
+        c.system.reference_position_m.swap(a, b);
+        bad.push(c);
+        // Another bed's radii.
+        let mut c = good.clone();
+        c.system.particles.radius_m[5] *= 1.0 + f64::EPSILON;
+        bad.push(c);
+        // A pair that is not listed.
+        let mut c = good.clone();
+        c.system.pairs.push(PairSpringLike::far(&c));
+        bad.push(c);
+        // Not at a settling check.
+        let mut c = good;
+        c.system.step_count += 1;
+        bad.push(c);
+        for (k, c) in bad.into_iter().enumerate() {
+            let mut m = Memory { resume_from: Some(c), ..Default::default() };
+            let r = run(&p, &mut m);
+            assert_eq!(m.rejected.len(), 1, "case {k}");
+            assert_eq!(text(&r), text(&reference), "case {k}: started over");
+        }
+    }
+
+    /// A pair of two slots far apart (never in the neighbour list).
+    struct PairSpringLike;
+
+    impl PairSpringLike {
+        fn far(c: &DepositCheckpoint) -> super::super::system::PairSpring {
+            let z = &c.system.reference_position_m;
+            let lo = (0..z.len()).min_by(|&a, &b| z[a].z.total_cmp(&z[b].z)).unwrap();
+            let hi = (0..z.len()).max_by(|&a, &b| z[a].z.total_cmp(&z[b].z)).unwrap();
+            super::super::system::PairSpring {
+                owner_slot: lo.min(hi) as u32,
+                partner_slot: lo.max(hi) as u32,
+                spring: Default::default(),
+                roll_n_m: Vec3::new(1.0, 0.0, 0.0),
+            }
+        }
+    }
+}
