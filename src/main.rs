@@ -194,7 +194,7 @@ enum Command {
     /// Print the artifact schemas as Markdown (the README's schema section).
     Schemas,
     /// Rebuild the tables, figures and VALIDATION.md of the validation study.
-    #[command(after_help = "Examples:\n  pbfsim validate --out results\n  pbfsim validate --out results --quick")]
+    #[command(after_help = "Examples:\n  pbfsim validate --out results\n  pbfsim validate --out results --quick\n  pbfsim validate --out /tmp/track --only track,cost_heat")]
     Validate {
         /// Output directory (figures/, tables/, VALIDATION.md).
         #[arg(long, default_value = "results")]
@@ -204,6 +204,10 @@ enum Command {
         /// Smaller particle counts and ray numbers (about 1-2 minutes).
         #[arg(long)]
         quick: bool,
+        /// Run only these sections (comma-separated module names without
+        /// `study_`, e.g. `track,cost_dem`); VALIDATION.md then covers them alone.
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
     },
     /// A parameter sweep: a grid (or zip) of scenes over a base scene, run
     /// locally over the shared store, or emitted as a Snakemake workflow.
@@ -567,8 +571,10 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
                 print!("{}", pbfsim::bench::run_all(&opts)?);
             }
         },
-        Command::Validate { out, store, quick } => {
-            let summary = pbfsim::analysis::validate::run(&out, &Store::open(store.store), quick)
+        Command::Validate { out, store, quick, only } => {
+            let scale = if quick { pbfsim::analysis::validate::Scale::Quick } else { pbfsim::analysis::validate::Scale::Full };
+            let only = (!only.is_empty()).then_some(only);
+            let summary = pbfsim::analysis::validate::run_only(&out, &Store::open(store.store), std::path::Path::new("stages/validate"), scale, only.as_deref())
                 .map_err(|e| match e {
                     pbfsim::analysis::validate::Error::Pipeline(p) => p,
                     other => Error::Internal(format!("validate: {other}")),

@@ -190,6 +190,10 @@ pub(crate) struct Ctx<'a> {
     pub chapters: Vec<(&'static str, String)>,
     pub assumptions: Vec<String>,
     pub files: Vec<String>,
+    /// Sections to run (`pbfsim validate --only`); `None`: all.
+    pub only: Option<Vec<String>>,
+    /// Names of every registered section, in order (filled as they are visited).
+    pub section_names: Vec<String>,
 }
 
 impl Ctx<'_> {
@@ -213,6 +217,18 @@ impl Ctx<'_> {
     fn figure(&mut self, name: &str, p: &Plot) -> Result<(), Error> {
         self.write(figure_path(name), p.to_svg().as_bytes())
     }
+}
+
+/// The name of section `S` for `--only`: its module name without the
+/// `study_` prefix (`study_track` → `track`).
+pub(crate) fn section_name<S: Section>() -> String {
+    let path = std::any::type_name::<S>();
+    path.split("::").find_map(|seg| seg.strip_prefix("study_")).unwrap_or(path).to_string()
+}
+
+/// Path of PNG image `name` relative to the output directory.
+pub(crate) fn image_path(name: &str) -> String {
+    format!("figures/{name}.png")
 }
 
 /// Path of table `name` relative to the output directory.
@@ -273,16 +289,30 @@ pub(crate) trait Section {
     fn tables(data: &Self::Data) -> Vec<(&'static str, Table)>;
     fn figures(data: &Self::Data) -> Vec<(&'static str, Plot)>;
     fn verdict(data: &Self::Data) -> Verdict;
+    /// Raster pictures (PNG bytes, written to `figures/<name>.png`); none by default.
+    fn images(_data: &Self::Data) -> Vec<(String, Vec<u8>)> {
+        Vec::new()
+    }
 }
 
-/// Runs one section: compute, then its tables, its figures, its verdict.
+/// Runs one section: compute, then its tables, its figures, its verdict
+/// (skipped when `--only` does not name it).
 fn run_section<S: Section>(ctx: &mut Ctx<'_>) -> Result<(), Error> {
+    let name = section_name::<S>();
+    let selected = ctx.only.as_ref().is_none_or(|o| o.contains(&name));
+    ctx.section_names.push(name);
+    if !selected {
+        return Ok(());
+    }
     let data = S::compute(ctx)?;
     for (name, t) in S::tables(&data) {
         ctx.table(name, &t)?;
     }
     for (name, p) in S::figures(&data) {
         ctx.figure(name, &p)?;
+    }
+    for (name, png) in S::images(&data) {
+        ctx.write(image_path(&name), &png)?;
     }
     let v = S::verdict(&data);
     ctx.checks.extend(v.checks);
@@ -319,6 +349,7 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_heat_bed::BedConductivity>,
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,
+    run_section::<super::study_track::Track>,
 ];
 
 /// Rebuilds the study into `out_dir` (`figures/`, `tables/`, `VALIDATION.md`)
@@ -330,6 +361,14 @@ pub fn run(out_dir: &Path, store: &Store, quick: bool) -> Result<ValidationSumma
 
 /// [`run`] with an explicit scene directory and scale.
 pub fn run_with(out_dir: &Path, store: &Store, scene_dir: &Path, scale: Scale) -> Result<ValidationSummary, Error> {
+    run_only(out_dir, store, scene_dir, scale, None)
+}
+
+/// [`run_with`] restricted to the sections named in `only` (module names
+/// without `study_`, e.g. `track`); `None` runs every section. A partial run
+/// writes its own tables and figures and a VALIDATION.md of those sections
+/// alone (saying so), so point `out_dir` elsewhere than the committed results.
+pub fn run_only(out_dir: &Path, store: &Store, scene_dir: &Path, scale: Scale, only: Option<&[String]>) -> Result<ValidationSummary, Error> {
     let mut ctx = Ctx {
         out: out_dir.to_path_buf(),
         runner: Runner::new(store, scene_dir),
@@ -339,9 +378,16 @@ pub fn run_with(out_dir: &Path, store: &Store, scene_dir: &Path, scale: Scale) -
         chapters: Vec::new(),
         assumptions: Vec::new(),
         files: Vec::new(),
+        only: only.map(<[String]>::to_vec),
+        section_names: Vec::new(),
     };
     for section in SECTIONS {
         section(&mut ctx)?;
+    }
+    if let Some(o) = &ctx.only {
+        if let Some(bad) = o.iter().find(|n| !ctx.section_names.contains(n)) {
+            return Err(Error::Scene(format!("--only: no section `{bad}`; sections: {}", ctx.section_names.join(", "))));
+        }
     }
     let provenance = provenance(&mut ctx)?;
     let md = validation_md(&ctx, &provenance);
@@ -390,6 +436,9 @@ fn validation_md(ctx: &Ctx<'_>, provenance: &str) -> String {
         ctx.scale.name(),
         pipeline::runner::PBFSIM_VERSION
     ));
+    if let Some(o) = &ctx.only {
+        s.push_str(&format!("**Partial run** (`--only {}`): only these sections; the full study is `make validate`.\n\n", o.join(",")));
+    }
     let passed = ctx.checks.iter().filter(|c| c.pass).count();
     s.push_str(&format!("## Summary: {passed} of {} checks pass\n\n", ctx.checks.len()));
     let groups = [
