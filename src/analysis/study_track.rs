@@ -272,14 +272,15 @@ impl Section for Track {
         if rbed.ids != ids {
             return Err(err("render bed and thermal bed list different particles"));
         }
-        let range = [cfg.preheat_k, model_peak_k];
+        // The bar spans the preheat to the end of melting (hotter particles take the top colour).
+        let range = [cfg.preheat_k, phase.melt_end_k];
         let mut images = Vec::new();
         for (k, sn) in snapshots.iter().enumerate() {
             let f = Field { values: &sn.temperature_k, range, label: "T [K]" };
             let when = format!("t = {:.2} ms", sn.time_s * 1e3);
             let png = |img: super::render::Image| super::png::encode_rgb8(img.width as u32, img.height as u32, &img.rgb).ok_or_else(|| err("image size"));
-            images.push((format!("track_top_{k}"), png(top_view(&rbed, &f, &format!("top view, T {when}")).map_err(err)?)?));
-            images.push((format!("track_cut_{k}"), png(cut_view(&rbed, &f, y0, &format!("cut y = {:.0} um, T {when}", y0 * 1e6)).map_err(err)?)?));
+            images.push((format!("track_top_{k}"), png(top_view(&rbed, &f, &format!("top view, T at {when}")).map_err(err)?)?));
+            images.push((format!("track_cut_{k}"), png(cut_view(&rbed, &f, y0, &format!("cut y = {:.0} um, T at {when}", y0 * 1e6)).map_err(err)?)?));
         }
         let cut: Vec<(u32, f64, f64, f64, usize)> = bed
             .particles
@@ -394,6 +395,7 @@ impl Section for Track {
                     Style::Dashed,
                 ),
                 Series::new("melting onset", vec![(lo, d.melt_onset_k), (hi, d.melt_onset_k)], Style::Dashed),
+                Series::new("end of melting", vec![(lo, d.melt_end_k), (hi, d.melt_end_k)], Style::Dashed),
             ],
             x_range: Some((lo, hi)),
             ..Default::default()
@@ -489,7 +491,7 @@ impl Section for Track {
             table_path(LEDGER),
             table_path(SNAP)
         ));
-        s.push_str("Temperature snapshots (the colour bar spans the preheat to the run's peak, in K): top view, and the cut y = y₀ through the scan line.\n\n| time | top view | cut through the scan line |\n|---|---|---|\n");
+        s.push_str("Temperature snapshots (the colour bar spans the preheat to the end of the melting range, in K; hotter particles take its top colour): top view, and the cut y = y₀ through the scan line.\n\n| time | top view | cut through the scan line |\n|---|---|---|\n");
         for (k, sn) in d.snapshots.iter().enumerate() {
             s.push_str(&format!(
                 "| {:.2} ms | ![top]({}) | ![cut]({}) |\n",
@@ -504,9 +506,10 @@ impl Section for Track {
              (radius w) or the optical depth z₉₉ = {:.0} µm (above which {:.0} % of the absorbed energy is deposited), plus the \
              diffusion length 2√(α t) = {:.0} µm at the solid's largest diffusivity α = {:.2e} m²/s over {:.1} ms, plus the \
              largest particle: worst ratio to its bound **{}**. The energy the melt holds at the least (each partly molten \
-             particle heated to the melting onset plus L f) is at most {:.1} % of the laser input — **{}**. The pool keeps \
-             growing after the beam has left because PA12 at {:.0} K preheat stays above its crystallisation onset: the \
-             heat spreads and melts neighbours, nothing solidifies within the dwell.\n\n",
+             particle heated to the melting onset plus L f) is at most {:.1} % of the laser input — **{}**. When the beam \
+             leaves, {} particles are molten, {} at the end of the dwell: the preheat {:.0} K lies above the \
+             crystallisation onset, so nothing solidifies, and conduction melts little more. The pool is deep for its \
+             width because the beam enters the powder (the optical depth z₉₉ above): grains well below the surface absorb enough to melt.\n\n",
             dp * 1e6,
             w * 1e6,
             l * 1e6,
@@ -518,6 +521,8 @@ impl Section for Track {
             verdict(ok_z),
             100.0 * d.melt_energy_ratio,
             verdict(ok_e),
+            d.pool.iter().filter(|r| r.time_s <= d.scan_end_s * (1.0 + 1e-9)).last().map_or(0, |r| r.molten),
+            d.pool.last().map_or(0, |r| r.molten),
             d.preheat_k
         ));
         s.push_str(&format!(

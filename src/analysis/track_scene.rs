@@ -37,7 +37,7 @@ impl TrackGeometry {
         match scale {
             Scale::Full => Self { side_mm: 0.6, particles_per_mm2: 2000.0 / 0.36, beam_radius_um: 150.0, rays: 100_000, dwell_s: 0.02, output_interval_s: 1e-4 },
             Scale::Quick => Self { side_mm: 0.3, particles_per_mm2: 2000.0 / 0.36, beam_radius_um: 75.0, rays: 20_000, dwell_s: 0.01, output_interval_s: 5e-5 },
-            Scale::Tiny => Self { side_mm: 0.25, particles_per_mm2: 3200.0, beam_radius_um: 60.0, rays: 2_000, dwell_s: 0.004, output_interval_s: 5e-5 },
+            Scale::Tiny => Self { side_mm: 0.32, particles_per_mm2: 3200.0, beam_radius_um: 60.0, rays: 2_000, dwell_s: 0.004, output_interval_s: 5e-5 },
         }
     }
 

@@ -350,6 +350,9 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,
     run_section::<super::study_track::Track>,
+    run_section::<super::study_cost_heat::CostHeat>,
+    run_section::<super::study_cost_dem::CostDem>,
+    run_section::<super::study_cost_bed::CostBed>,
 ];
 
 /// Rebuilds the study into `out_dir` (`figures/`, `tables/`, `VALIDATION.md`)
