@@ -149,6 +149,8 @@ pub fn cases(quick: bool) -> Vec<Case> {
         out.push(case("absorb", "trace_20k_bed", t, &[("rays", rays)]));
     }
     out.extend(heat_cases(quick));
+    out.extend(cost_cases(quick));
+    out.extend(scaling_cases(quick));
     out
 }
 
@@ -255,6 +257,8 @@ pub fn run_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
             Ok(m)
         }
         "heat" => run_heat_case(c, store),
+        "cost" => run_cost_case(c, store),
+        "scaling" => run_scaling_case(c, store),
         other => Err(usage(format!("unknown benchmark suite `{other}`"))),
     }
 }
@@ -526,7 +530,7 @@ fn miepython_rates(quick: bool) -> Option<BTreeMap<String, BTreeMap<String, f64>
 /// Child runs per case, the fastest kept: short cases are noisy on a shared
 /// virtual machine (the miepython script also keeps the best of 3).
 fn repeats(suite: &str) -> usize {
-    if suite == "pack" { 1 } else { 3 }
+    if suite == "pack" || suite == "scaling" { 1 } else { 3 }
 }
 
 /// The parent side: every case in a child process, then the tables.
@@ -547,7 +551,8 @@ pub fn run_all(opts: &BenchOptions) -> Result<String, Error> {
     for c in cases(opts.quick).into_iter().filter(|c| wanted(&c.suite)) {
         let json = serde_json::to_string(&c).map_err(usage)?;
         let mut best: Option<Measurement> = None;
-        for _ in 0..repeats(&c.suite) {
+        let dem_case = c.args.contains_key("safety");
+        for _ in 0..if dem_case { 1 } else { repeats(&c.suite) } {
             tracing::info!("bench {} {} at {} thread(s)", c.suite, c.label, c.threads);
             let out = std::process::Command::new(&opts.exe)
                 .args(["bench", "--case", &json, "--store"])
@@ -581,6 +586,16 @@ pub fn run_all(opts: &BenchOptions) -> Result<String, Error> {
             std::fs::write(opts.out.join("heat.csv"), heat_csv(rows)).map_err(usage)?;
             md.push_str("\n## heat\n\nTable: `results/bench/heat.csv` (each case in its own child process; the 2-thread ratio is against the same case at 1 thread).\n");
             md.push_str(&heat_summary(rows));
+            continue;
+        }
+        if suite == "cost" {
+            md.push_str("\n## cost\n\nTable: `results/bench/cost.csv`.\n");
+            md.push_str(&cost_summary(rows, opts.quick, &opts.out)?);
+            continue;
+        }
+        if suite == "scaling" {
+            md.push_str("\n## scaling\n\nTable: `results/bench/scaling.csv`.\n");
+            md.push_str(&scaling_summary(rows, &opts.out)?);
             continue;
         }
         let baseline = &rows[0];
@@ -753,4 +768,291 @@ fn mie_comparison(rows: &[Measurement], theirs: Option<&BTreeMap<String, BTreeMa
     }
     std::fs::write(out.join("mie_vs_miepython.csv"), csv).map_err(usage)?;
     Ok(md)
+}
+
+// ---------------------------------------------------------------------------
+// Accuracy against cost, in seconds (`--suite cost`), and stage scaling with
+// particle count (`--suite scaling`). The errors of the settings are the
+// validation study's (results/tables/cost_heat.csv, cost_dem.csv): they are
+// deterministic and live there; only the seconds are measured here.
+
+const TRACK_SCENE: &str = "stages/validate/track.toml";
+
+/// The cost suite: every heat setting of the validation study's heat-cost
+/// section on the laser track (`stages/validate/track.toml`, the full-scale
+/// geometry), and every DEM setting of its DEM-cost section (the default
+/// deposition, 2000 particles; 500 on a 0.3 mm box in a quick run).
+pub fn cost_cases(quick: bool) -> Vec<Case> {
+    use crate::analysis::study_cost_heat::{EXPLICIT_SAFETY, IMPLICIT_FACTORS};
+    let mut out = Vec::new();
+    for &f in &EXPLICIT_SAFETY {
+        out.push(case("cost", &format!("heat_explicit_{f}"), 1, &[("scheme", 0.0), ("factor", f)]));
+    }
+    for (code, name) in [(1.0, "backward_euler"), (2.0, "crank_nicolson")] {
+        for &f in &IMPLICIT_FACTORS {
+            out.push(case("cost", &format!("heat_{name}_{f}"), 1, &[("scheme", code), ("factor", f)]));
+        }
+    }
+    let d = crate::dem::PackParams::default();
+    let (n, side) = if quick { (500.0, 0.3e-3) } else { (d.particle_count as f64, d.box_x_m) };
+    let mut dem = |s: f64, v: f64| out.push(case("cost", &format!("dem_safety_{s}_settle_{v:e}"), 1, &[("safety", s), ("settle", v), ("particles", n), ("side_m", side)]));
+    for &s in &crate::analysis::study_cost_dem::SAFETY {
+        dem(s, d.settle_max_speed_m_per_s);
+    }
+    for &v in &crate::analysis::study_cost_dem::SETTLE_SPEED_M_PER_S {
+        if v != d.settle_max_speed_m_per_s {
+            dem(d.time_step_safety, v);
+        }
+    }
+    out
+}
+
+/// One case of the cost suite, in the child.
+fn run_cost_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
+    use crate::stages::heat::{HeatConfig, HeatParams};
+    use crate::thermal::Scheme;
+    if let Some(&safety) = c.args.get("safety") {
+        let material = crate::stages::pack::granular_material(&Material::load(Path::new(PA12))?).map_err(usage)?;
+        let side = c.args.get("side_m").copied().unwrap_or(0.6e-3);
+        let params = crate::dem::PackParams {
+            particle_count: c.args.get("particles").copied().unwrap_or(2000.0) as u32,
+            box_x_m: side,
+            box_y_m: side,
+            time_step_safety: safety,
+            settle_max_speed_m_per_s: c.args.get("settle").copied().unwrap_or(2e-3),
+            ..Default::default()
+        };
+        let mut failed = None;
+        let mut m = time(c.clone(), "particle steps", || match crate::dem::deposit(&params, &material, &mut |_| {}) {
+            Ok(r) => (r.summary.step_count as f64 * r.summary.particle_count_inserted as f64, [("steps".to_string(), r.summary.step_count as f64)].into_iter().collect()),
+            Err(e) => {
+                failed = Some(e);
+                (f64::NAN, BTreeMap::new())
+            }
+        });
+        if let Some(e) = failed {
+            return Err(usage(e));
+        }
+        m.extra.insert("particles".into(), params.particle_count as f64);
+        return Ok(m);
+    }
+    let scheme = match c.args.get("scheme").copied().unwrap_or(0.0) as u32 {
+        0 => Scheme::Explicit,
+        1 => Scheme::BackwardEuler,
+        _ => Scheme::CrankNicolson,
+    };
+    let factor = c.args.get("factor").copied().unwrap_or(1.0);
+    let hs = heat_scene(TRACK_SCENE)?;
+    let inputs = heat_inputs(&hs, store)?;
+    let material = Material::load(Path::new(PA12))?;
+    let base = crate::analysis::track_scene::TrackGeometry::of(crate::analysis::validate::Scale::Full).heat_params();
+    let cfg0 = HeatConfig::new(&base, &material).map_err(usage)?;
+    let (bed, modulus) = crate::stages::heat::bed_from(&inputs["particles"], &inputs["domain"]).map_err(usage)?;
+    let src = crate::stages::heat::source_from(&cfg0, &bed, &inputs["absorption_map"], &inputs["absorb_summary"]).map_err(usage)?;
+    let end_s = src.end_time_s() + base.dwell_time_s;
+    let p: HeatParams = crate::analysis::study_cost_heat::setting_params(&base, scheme, factor, end_s);
+    let cfg = HeatConfig::new(&p, &material).map_err(usage)?;
+    let sys = crate::thermal::ThermalSystem::build(bed, cfg.material.clone(), cfg.network(modulus)).map_err(usage)?;
+    let init = vec![crate::thermal::PhaseState { temperature_k: cfg.preheat_k, melt_fraction: 0.0 }; sys.len()];
+    let mut failed = None;
+    let mut m = time(c.clone(), "steps", || match crate::thermal::run(&sys, &src, &init, &cfg.run_params(end_s), &mut |_| {}) {
+        Ok(s) => (s.steps as f64, [("factorisations".to_string(), s.factorisations as f64), ("links".to_string(), sys.links.len() as f64)].into_iter().collect()),
+        Err(e) => {
+            failed = Some(e);
+            (f64::NAN, BTreeMap::new())
+        }
+    });
+    if let Some(e) = failed {
+        return Err(usage(e));
+    }
+    m.extra.insert("particles".into(), sys.len() as f64);
+    Ok(m)
+}
+
+/// Reads `results/tables/<name>.csv` (the validation study's) as rows of named cells.
+fn study_table(name: &str) -> Vec<BTreeMap<String, String>> {
+    let Ok(text) = std::fs::read_to_string(format!("results/tables/{name}.csv")) else { return Vec::new() };
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+    lines.map(|l| header.iter().cloned().zip(l.split(',').map(str::to_string)).collect()).collect()
+}
+
+/// The cost suite's section: the Pareto table with seconds, the errors
+/// joined from the validation study's tables (full run only: a quick run's
+/// DEM cases are smaller than the study's).
+fn cost_summary(rows: &[Measurement], quick: bool, out: &Path) -> Result<String, Error> {
+    let heat = study_table("cost_heat");
+    let dem = study_table("cost_dem");
+    let num = |s: Option<&String>| s.and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    let mut csv = String::from("label,work_unit,work,seconds,error_from_validation_study\n");
+    let mut md = String::from(
+        "\nThe settings of VALIDATION.md §7a (heat time step, explicit vs implicit, on the laser track `stages/validate/track.toml`) and §7b \
+         (DEM time-step safety and settling speed), timed one per child process (fastest of 3 for heat, one run for DEM). Error: the \
+         validation study's, against its reference (`results/tables/cost_heat.csv`: worst of peak rise, final field, molten volume; \
+         `cost_dem.csv`: |φ − φ_ref|). Defaults: explicit safety 0.5; DEM safety 0.25, settling 2e-3 m/s. Seconds are why this is here \
+         and not in VALIDATION.md: they differ run to run.\n\n| setting | work | seconds | error | on the seconds–error Pareto front |\n|---|---|---|---|---|\n",
+    );
+    let error_of = |m: &Measurement| -> f64 {
+        if quick {
+            return f64::NAN;
+        }
+        if let Some(&s) = m.case.args.get("safety") {
+            let v = m.case.args.get("settle").copied().unwrap_or(f64::NAN);
+            let reference = dem.iter().find(|r| r.get("role").map(String::as_str) == Some("reference"));
+            let row = dem.iter().find(|r| r.get("role").map(String::as_str) == Some("setting") && num(r.get("time_step_safety")) == s && num(r.get("settle_max_speed_m_per_s")) == v);
+            return (num(row.and_then(|r| r.get("bulk_solid_fraction"))) - num(reference.and_then(|r| r.get("bulk_solid_fraction")))).abs();
+        }
+        let names = ["explicit", "backward Euler", "Crank-Nicolson"];
+        let scheme = names[m.case.args.get("scheme").copied().unwrap_or(0.0) as usize % 3];
+        let f = m.case.args.get("factor").copied().unwrap_or(f64::NAN);
+        heat.iter()
+            .find(|r| r.get("scheme").map(String::as_str) == Some(scheme) && num(r.get("factor")) == f)
+            .map_or(f64::NAN, |r| num(r.get("peak_rise_rel_error")).max(num(r.get("final_field_rel_l2_error"))).max(num(r.get("final_molten_volume_rel_error"))))
+    };
+    for family in ["heat_", "dem_"] {
+        let fam: Vec<&Measurement> = rows.iter().filter(|m| m.case.label.starts_with(family)).collect();
+        let settings: Vec<crate::analysis::pareto::Setting> = fam
+            .iter()
+            .map(|m| crate::analysis::pareto::Setting { group: family.into(), label: m.case.label.clone(), cost: m.seconds, error: error_of(m), default: false })
+            .collect();
+        let front = crate::analysis::pareto::front(&settings);
+        for (k, m) in fam.iter().enumerate() {
+            csv.push_str(&format!("{},{},{},{:.4},{:.4e}\n", m.case.label, m.work_unit.replace(' ', "_"), m.work, m.seconds, settings[k].error));
+            md.push_str(&format!(
+                "| {} | {:.4e} {} | {:.3} | {:.2e} | {} |\n",
+                m.case.label,
+                m.work,
+                m.work_unit,
+                m.seconds,
+                settings[k].error,
+                if settings[k].error.is_finite() && front.contains(&k) { "yes" } else { "" }
+            ));
+        }
+    }
+    std::fs::write(out.join("cost.csv"), csv).map_err(usage)?;
+    Ok(md)
+}
+
+/// The scaling suite: the default scene (`stages/example.toml`, 20 000 rays
+/// per position) at several particle counts, the box grown to keep the
+/// areal density, every stage timed in one child.
+pub fn scaling_cases(quick: bool) -> Vec<Case> {
+    let counts: &[f64] = if quick { &[1000.0, 2000.0] } else { &[1000.0, 2000.0, 5000.0, 10000.0] };
+    counts.iter().map(|&n| case("scaling", &format!("n_{n}"), 2, &[("particles", n)])).collect()
+}
+
+/// Runs the scaled default scene in a fresh store under `store`, one stage
+/// more per pipeline call, so each call's time is that stage's (plus cache
+/// hits of the ones before, which only read artifacts).
+fn run_scaling_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
+    let n = c.args.get("particles").copied().unwrap_or(2000.0);
+    let side_mm = 0.6 * (n / 2000.0).sqrt();
+    let dir = store.join(format!("scaling_{n}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(usage)?;
+    let material = std::fs::canonicalize(PA12).map_err(usage)?;
+    let (c0, h) = (0.5 * side_mm, 0.15);
+    let text = std::fs::read_to_string(DEFAULT_SCENE).map_err(usage)?;
+    let mut t: toml::Table = toml::from_str(&text).map_err(usage)?;
+    let set = |t: &mut toml::Table, sec: &str, k: &str, v: toml::Value| {
+        if let Some(toml::Value::Table(s)) = t.get_mut(sec) {
+            s.insert(k.into(), v);
+        }
+    };
+    set(&mut t, "material", "file", toml::Value::String(material.to_string_lossy().into_owned()));
+    set(&mut t, "pack", "particle_count", toml::Value::Integer(n as i64));
+    set(&mut t, "pack", "box_x_mm", toml::Value::Float(side_mm));
+    set(&mut t, "pack", "box_y_mm", toml::Value::Float(side_mm));
+    set(&mut t, "absorb", "rays_per_position", toml::Value::Integer(20_000));
+    set(&mut t, "absorb", "scan_start_mm", toml::Value::Array(vec![toml::Value::Float(c0 - h), toml::Value::Float(c0)]));
+    set(&mut t, "absorb", "scan_end_mm", toml::Value::Array(vec![toml::Value::Float(c0 + h), toml::Value::Float(c0)]));
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, toml::to_string(&t).map_err(usage)?).map_err(usage)?;
+    let st = Store::open(&dir.join("store"));
+    let full = Scene::load(&path, &crate::stages::registry())?;
+    let names: Vec<&'static str> = full.plan.iter().map(|p| p.stage.name()).collect();
+    let mut extra = BTreeMap::new();
+    let start = std::time::Instant::now();
+    for k in 1..=names.len() {
+        let mut scene = Scene::load(&path, &crate::stages::registry())?;
+        scene.plan.truncate(k);
+        let t0 = std::time::Instant::now();
+        run_scene(&scene, &st, Mode::Run, &Progress::hidden())?;
+        extra.insert(format!("{}_s", names[k - 1]), t0.elapsed().as_secs_f64());
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&dir);
+    extra.insert("particles".into(), n);
+    Ok(Measurement { case: c.clone(), work: n, work_unit: "particles".into(), seconds, peak_rss_bytes: peak_rss_bytes(), extra })
+}
+
+/// The scaling section: seconds per stage against particle count, with the
+/// least-squares exponent of t ∝ N^b per stage.
+fn scaling_summary(rows: &[Measurement], out: &Path) -> Result<String, Error> {
+    let mut stages: Vec<String> = rows.iter().flat_map(|m| m.extra.keys().filter(|k| k.ends_with("_s")).cloned()).collect();
+    stages.sort();
+    stages.dedup();
+    let mut csv = String::from("particles");
+    let mut md = String::from(
+        "\nThe default scene (`stages/example.toml`; 20 000 rays per position, the box grown with N to keep the areal density, the scan \
+         line centred) at each particle count, 2 threads, all stages in one child process with a fresh store; each stage timed as one \
+         more pipeline call (the ones before are cache hits). Counts stop at 10 000 (not 50 000) because the 2 cores are shared \
+         while others build. Timings make bytes irreproducible, hence here and not in VALIDATION.md.\n\n| particles |",
+    );
+    for s in &stages {
+        csv.push_str(&format!(",{s}"));
+        md.push_str(&format!(" {} [s] |", s.trim_end_matches("_s")));
+    }
+    csv.push('\n');
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(stages.len()));
+    md.push('\n');
+    for m in rows {
+        csv.push_str(&format!("{}", m.work));
+        md.push_str(&format!("| {} |", m.work));
+        for s in &stages {
+            let v = m.extra.get(s).copied().unwrap_or(f64::NAN);
+            csv.push_str(&format!(",{v:.4}"));
+            md.push_str(&format!(" {v:.2} |"));
+        }
+        csv.push('\n');
+        md.push('\n');
+    }
+    md.push_str("| fitted exponent b (t ∝ N^b) |");
+    for s in &stages {
+        let pts: Vec<(f64, f64)> = rows.iter().filter_map(|m| m.extra.get(s).map(|&t| (m.work, t))).filter(|p| p.1 > 0.0).collect();
+        md.push_str(&format!(" {:.2} |", if pts.len() >= 2 { fit_exponent(&pts) } else { f64::NAN }));
+    }
+    md.push('\n');
+    std::fs::write(out.join("scaling.csv"), csv).map_err(usage)?;
+    Ok(md)
+}
+
+/// Least-squares slope of ln t against ln N.
+pub fn fit_exponent(pts: &[(f64, f64)]) -> f64 {
+    let n = pts.len() as f64;
+    let (lx, ly): (Vec<f64>, Vec<f64>) = pts.iter().map(|&(x, y)| (libm::log(x), libm::log(y))).unzip();
+    let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+    let sxy: f64 = (0..lx.len()).map(|i| (lx[i] - mx) * (ly[i] - my)).sum();
+    let sxx: f64 = lx.iter().map(|v| (v - mx) * (v - mx)).sum();
+    sxy / sxx
+}
+
+#[cfg(test)]
+mod cost_tests {
+    use super::*;
+
+    #[test]
+    fn exponent_of_a_power_law() {
+        let pts: Vec<(f64, f64)> = [1000.0, 2000.0, 5000.0].iter().map(|&n: &f64| (n, 3e-6 * n.powf(1.3))).collect();
+        assert!((fit_exponent(&pts) - 1.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cost_cases_cover_the_study_settings() {
+        let c = cost_cases(false);
+        assert_eq!(c.iter().filter(|c| c.label.starts_with("heat_")).count(), 12);
+        assert!(c.iter().any(|c| c.label == "dem_safety_0.25_settle_2e-3"));
+        assert_eq!(scaling_cases(true).len(), 2);
+    }
 }
