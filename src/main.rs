@@ -5,6 +5,39 @@ use pbfsim::pipeline::{self, Error, Mode, Progress, Scene, Store};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// `println!` for the CLI's output that stops the process quietly, with the
+/// shell's exit status for SIGPIPE (141), when the reader has closed stdout
+/// (`pbfsim validate | head`); `println!` would panic there.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let written = writeln!(std::io::stdout().lock(), $($arg)*);
+        exit_if_stdout_closed(written);
+    }};
+}
+
+/// `print!` with the same handling of a closed stdout as [`out!`].
+macro_rules! out_raw {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let written = write!(std::io::stdout().lock(), $($arg)*);
+        exit_if_stdout_closed(written);
+    }};
+}
+
+/// Ends the process when a write to stdout failed: 141 when the pipe was
+/// closed by its reader, 1 for any other failure (a full disk behind a redirect).
+fn exit_if_stdout_closed(written: std::io::Result<()>) {
+    match written {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(141),
+        Err(e) => {
+            eprintln!("error: writing to stdout: {e}");
+            std::process::exit(1)
+        }
+    }
+}
+
 const EXAMPLES: &str = "\
 Examples:
   pbfsim run stages/example.toml            run the default scene, reusing cached stages
@@ -353,7 +386,7 @@ fn heat_cmd(cmd: HeatCmd) -> Result<(), Error> {
             };
             let m = pbfsim::stages::heat::pair_material(&material)?;
             for s in pair::run_pair(&m, &p).map_err(|e| Error::Usage(e.to_string()))? {
-                println!("{}", serde_json::to_string(&s).map_err(|e| Error::Usage(e.to_string()))?);
+                out!("{}", serde_json::to_string(&s).map_err(|e| Error::Usage(e.to_string()))?);
             }
         }
     }
@@ -396,12 +429,12 @@ fn sinter_cmd(cmd: SinterCmd) -> Result<(), Error> {
         SinterCmd::Doublet { radius_um, viscosity_pa_s, surface_tension_n_per_m, t_end_s, dt_out_s } => {
             let req = doublet::DoubletRequest { radius_um, viscosity_pa_s, surface_tension_n_per_m, t_end_s, dt_out_s };
             for p in doublet::lookup(&req).map_err(usage)? {
-                println!("{}", serde_json::to_string(&p).map_err(|e| Error::Usage(e.to_string()))?);
+                out!("{}", serde_json::to_string(&p).map_err(|e| Error::Usage(e.to_string()))?);
             }
         }
         SinterCmd::Fit => {
             let fit = doublet::fit_committed().map_err(usage)?;
-            println!("{}", serde_json::to_string_pretty(&fit).map_err(|e| Error::Usage(e.to_string()))?);
+            out!("{}", serde_json::to_string_pretty(&fit).map_err(|e| Error::Usage(e.to_string()))?);
         }
     }
     Ok(())
@@ -411,7 +444,7 @@ fn absorb_cmd(cmd: AbsorbCmd) -> Result<(), Error> {
     match cmd {
         AbsorbCmd::Sphere { n, alpha_radius, rays, seed } => {
             let t = pbfsim::raytrace::trace_single_sphere(n, alpha_radius, rays, seed).map_err(|e| Error::Usage(e.to_string()))?;
-            println!("{}", serde_json::to_value(t).map_err(|e| Error::Internal(e.to_string()))?);
+            out!("{}", serde_json::to_value(t).map_err(|e| Error::Internal(e.to_string()))?);
         }
     }
     Ok(())
@@ -439,7 +472,7 @@ fn optics_cmd(cmd: OpticsCmd) -> Result<(), Error> {
             }))
         }
     };
-    println!("{}", json.map_err(|e| Error::Internal(e.to_string()))?);
+    out!("{}", json.map_err(|e| Error::Internal(e.to_string()))?);
     Ok(())
 }
 
@@ -505,7 +538,7 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
             if params {
                 for p in &scene.plan {
                     let pretty = serde_json::to_string_pretty(&p.config.effective()).unwrap_or_default();
-                    println!("[{}] effective parameters (SI):\n{pretty}", p.stage.name());
+                    out!("[{}] effective parameters (SI):\n{pretty}", p.stage.name());
                 }
             }
         }
@@ -514,17 +547,17 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
             let store = Store::open(store.store);
             let report = pipeline::verify::verify(&store, repair)?;
             if json {
-                println!("{}", serde_json::to_string(&report).map_err(|e| Error::Usage(e.to_string()))?);
+                out!("{}", serde_json::to_string(&report).map_err(|e| Error::Usage(e.to_string()))?);
             } else {
                 for f in &report.findings {
-                    println!("{} {f}", if f.is_error() { "BAD " } else { "note" });
+                    out!("{} {f}", if f.is_error() { "BAD " } else { "note" });
                 }
                 for p in &report.removed {
-                    println!("removed {}", p.display());
+                    out!("removed {}", p.display());
                 }
                 let errors = report.errors().count();
                 let checkpoints = if report.checkpoints > 0 { format!(", {} checkpoint(s)", report.checkpoints) } else { String::new() };
-                println!(
+                out!(
                     "verified {} artifact(s), {} record(s), {} head(s){checkpoints}: {}",
                     report.objects,
                     report.records,
@@ -540,7 +573,7 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
         }
         Command::Gc { store } => {
             let removed = Store::open(store.store).gc()?;
-            println!("removed {} unreferenced artifact(s)", removed.len());
+            out!("removed {} unreferenced artifact(s)", removed.len());
         }
         Command::Import { file, format, box_x_mm, box_y_mm, length_scale, contact_youngs_modulus_gpa, store } => {
             let lengths = pbfsim::stages::import::CliBox { box_x_mm, box_y_mm, length_scale, contact_youngs_modulus_gpa };
@@ -557,7 +590,7 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
             let vtk = |e: pbfsim::analysis::vtk::VtkError| Error::Usage(format!("export vtk: {e}"));
             let rec = pbfsim::analysis::vtk::heat_record(&store, &what).map_err(vtk)?;
             let e = pbfsim::analysis::vtk::export_record(&store, &rec, &out).map_err(vtk)?;
-            println!("wrote {} frame(s) of {} particles; open {} in ParaView", e.frames.len(), e.points, e.collection.display());
+            out!("wrote {} frame(s) of {} particles; open {} in ParaView", e.frames.len(), e.points, e.collection.display());
         }
         Command::Sinter(cmd) => sinter_cmd(cmd)?,
         Command::Export(ExportCmd::Png { what, out, frame, store }) => {
@@ -565,19 +598,19 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
             let rec = pbfsim::analysis::vtk::heat_record(&store, &what).map_err(|e| Error::Usage(format!("export png: {e}")))?;
             let files = pbfsim::analysis::render::export_record(&store, &rec, &out, frame).map_err(|e| Error::Usage(format!("export png: {e}")))?;
             for f in files {
-                println!("wrote {}", f.display());
+                out!("wrote {}", f.display());
             }
         }
         Command::Bench { out, store, quick, suite, case } => match case {
             Some(json) => {
                 let c: pbfsim::bench::Case = serde_json::from_str(&json).map_err(|e| Error::Usage(e.to_string()))?;
                 let m = pbfsim::bench::run_case(&c, &store.store)?;
-                println!("{}", serde_json::to_string(&m).map_err(|e| Error::Internal(e.to_string()))?);
+                out!("{}", serde_json::to_string(&m).map_err(|e| Error::Internal(e.to_string()))?);
             }
             None => {
                 let exe = std::env::current_exe().map_err(|e| Error::Internal(e.to_string()))?;
                 let opts = pbfsim::bench::BenchOptions { out, store: store.store, quick, exe, suites: suite };
-                print!("{}", pbfsim::bench::run_all(&opts)?);
+                out_raw!("{}", pbfsim::bench::run_all(&opts)?);
             }
         },
         Command::Validate { out, store, quick, only } => {
@@ -589,7 +622,7 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
                     other => Error::Internal(format!("validate: {other}")),
                 })?;
             let failed = summary.failed();
-            println!(
+            out!(
                 "validate ({}): {} files in {}, {} scenes ({} stage runs, {} cache hits), {}/{} checks pass",
                 summary.scale.name(),
                 summary.files.len(),
@@ -601,19 +634,19 @@ fn dispatch(cmd: Command) -> Result<(), Error> {
                 summary.checks.len()
             );
             for c in failed {
-                println!("  FAIL {} {}: {} (tolerance {})", c.id, c.what, c.measured, c.tolerance);
+                out!("  FAIL {} {}: {} (tolerance {})", c.id, c.what, c.measured, c.tolerance);
             }
         }
         Command::Sweep { sweep, store, jobs, list, write, emit, collect, out, quiet } => {
             let args = SweepArgs { store: store.store, jobs, list, write, emit, collect, out, quiet };
             sweep_cmd(&sweep, args, &registry)?
         }
-        Command::Schemas => print!("{}", pbfsim::stages::schemas_markdown()),
+        Command::Schemas => out_raw!("{}", pbfsim::stages::schemas_markdown()),
         Command::Defaults { stage } => {
             let s = registry.iter().find(|s| s.name() == stage).ok_or_else(|| {
                 Error::Usage(format!("unknown stage `{stage}`; known: {}", names(&registry)))
             })?;
-            print!("{}", pbfsim::stages::defaults_toml(*s));
+            out_raw!("{}", pbfsim::stages::defaults_toml(*s));
         }
     }
     Ok(())
@@ -638,11 +671,11 @@ fn sweep_cmd(file: &Path, a: SweepArgs, registry: &[&'static dyn pipeline::DynSt
     let store = Store::open(&a.store);
     if a.list {
         for p in &s.points {
-            println!("point {}: {}", p.index, sweep::describe(&p.overrides));
+            out!("point {}: {}", p.index, sweep::describe(&p.overrides));
         }
         if let Some(dir) = &a.write {
             let files = s.write_points(dir)?;
-            println!("wrote {} point scene(s) to {}; run one with `pbfsim run {}`", files.len(), dir.display(), files[0].display());
+            out!("wrote {} point scene(s) to {}; run one with `pbfsim run {}`", files.len(), dir.display(), files[0].display());
         }
         return Ok(());
     }
@@ -652,7 +685,7 @@ fn sweep_cmd(file: &Path, a: SweepArgs, registry: &[&'static dyn pipeline::DynSt
         }
         let exe = std::env::current_exe().map_err(|e| Error::Internal(e.to_string()))?;
         let e = sweep::emit_snakemake(&s, &sweep::EmitOptions { out: &out, store: &a.store, exe: &exe, registry })?;
-        println!(
+        out!(
             "wrote {} ({} point job(s), {} shared upstream job(s)) and {}; run: snakemake -s {} --cores 2",
             e.snakefile.display(),
             e.point_jobs,
@@ -675,7 +708,7 @@ fn sweep_cmd(file: &Path, a: SweepArgs, registry: &[&'static dyn pipeline::DynSt
         bar.finish_and_clear();
         let c = sweep::RunCounts::of(&runs);
         let total = c.ran + c.hit;
-        println!(
+        out!(
             "sweep: {} point(s), {} stage run(s) of {} executed, {} served by the cache ({:.0}% saved), {:.1} s",
             runs.len(),
             c.ran,
@@ -687,7 +720,7 @@ fn sweep_cmd(file: &Path, a: SweepArgs, registry: &[&'static dyn pipeline::DynSt
     }
     let batch = sweep::collect(&s, &store)?;
     let w = sweep::write_results(&batch, &store, &out)?;
-    println!("sweep_results: {} row(s), {} in the store; {} and {}", batch.num_rows(), w.hash, w.csv.display(), w.parquet.display());
+    out!("sweep_results: {} row(s), {} in the store; {} and {}", batch.num_rows(), w.hash, w.csv.display(), w.parquet.display());
     Ok(())
 }
 
@@ -698,7 +731,7 @@ fn names(registry: &[&'static dyn pipeline::DynStage]) -> String {
 fn print_outcomes(outcomes: &[pipeline::Outcome], json: bool) {
     for o in outcomes {
         if json {
-            println!("{}", serde_json::to_string(o).unwrap_or_default());
+            out!("{}", serde_json::to_string(o).unwrap_or_default());
         } else {
             let status = match o.status {
                 pipeline::Status::Hit => "hit",
@@ -706,7 +739,7 @@ fn print_outcomes(outcomes: &[pipeline::Outcome], json: bool) {
                 pipeline::Status::Fresh => "fresh",
                 pipeline::Status::Stale => "stale",
             };
-            println!("{}: {status}, {}", o.stage, o.reason);
+            out!("{}: {status}, {}", o.stage, o.reason);
         }
     }
 }
@@ -716,7 +749,7 @@ fn print_heat_summary(outcomes: &[pipeline::Outcome]) {
     let Some(o) = outcomes.iter().find(|o| o.stage == "heat" && !o.report.is_empty()) else { return };
     let f = |k: &str| o.report.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN);
     let u = |k: &str| o.report.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
-    println!(
+    out!(
         "heat: peak temperature {:.1} K ({:.1} °C); {} of {} particles molten at the end ({} fully)",
         f("peak_temperature_k"),
         f("peak_temperature_k") - 273.15,
@@ -724,7 +757,7 @@ fn print_heat_summary(outcomes: &[pipeline::Outcome]) {
         u("particles"),
         u("fully_molten_particles")
     );
-    println!(
+    out!(
         "heat: laser energy {:.4e} J; ledger imbalance {:.3e} J ({:.2e} of the laser input); {} steps, {} links ({} contacts)",
         f("laser_energy_j"),
         f("ledger_imbalance_j"),
@@ -740,7 +773,7 @@ fn print_analyze_summary(outcomes: &[pipeline::Outcome]) {
     let Some(o) = outcomes.iter().find(|o| o.stage == "analyze" && !o.report.is_empty()) else { return };
     let f = |k: &str| o.report.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN);
     let u = |k: &str| o.report.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
-    println!(
+    out!(
         "analyze: peak {:.1} K ({:.1} °C); melt pool at most {:.1} µm deep, {:.1} µm wide, {:.1} µm long; molten volume at most {:.4e} m³",
         f("peak_temperature_k"),
         f("peak_temperature_k") - 273.15,
@@ -749,13 +782,13 @@ fn print_analyze_summary(outcomes: &[pipeline::Outcome]) {
         f("max_melt_length_m") * 1e6,
         f("max_molten_volume_m3")
     );
-    println!(
+    out!(
         "analyze: {} particles melted, {} in the heat-affected zone; ledger imbalance {:.2e} of the laser input",
         u("particles_melted"),
         u("haz_particles"),
         f("ledger_imbalance_over_laser")
     );
-    println!("analyze: more in `pbfsim show analyze_summary`, `pbfsim show melt_pool`, `pbfsim show track_profile`; ParaView: `pbfsim export vtk SCENE --out DIR`");
+    out!("analyze: more in `pbfsim show analyze_summary`, `pbfsim show melt_pool`, `pbfsim show track_profile`; ParaView: `pbfsim export vtk SCENE --out DIR`");
 }
 
 fn show(
@@ -771,11 +804,11 @@ fn show(
         let batch = pipeline::parquet_io::decode(store.get_object(&hash)?.into())?;
         if json {
             for r in 0..batch.num_rows() {
-                println!("{}", serde_json::Value::Object(pipeline::table::row_json(&batch, r)));
+                out!("{}", serde_json::Value::Object(pipeline::table::row_json(&batch, r)));
             }
         } else {
-            println!("== {label} ({hash})");
-            print!("{}", pipeline::table::render(&batch, rows));
+            out!("== {label} ({hash})");
+            out_raw!("{}", pipeline::table::render(&batch, rows));
         }
     }
     Ok(())

@@ -270,3 +270,21 @@ fn unwritable_and_full_stores_fail_cleanly_and_keep_earlier_artifacts() {
     assert_eq!(statuses(&again)["pack"], "hit");
     assert_eq!(outputs(&again)["pack"], pack["pack"]);
 }
+
+/// A reader that closes stdout early (`pbfsim schemas | head -1`) ends the
+/// process with the shell's SIGPIPE status and no panic. The pipe's read end
+/// is closed before the process starts, so its first write fails.
+#[test]
+fn a_closed_stdout_ends_the_process_without_a_panic() {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = std::process::Command::new(support::BIN)
+        .arg("schemas")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+}
