@@ -556,6 +556,58 @@ mod tests {
         assert!(parse_dump_series("nothing").is_err());
     }
 
+    fn config(edit: impl FnOnce(&mut crate::stages::heat::HeatParams), constant_k: bool) -> Result<HeatConfig, crate::pipeline::ConfigError> {
+        use crate::stages::heat::{BottomKind, Effect, HeatParams};
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/materials/pa12.toml");
+        let mut m = crate::pipeline::Material::load(&path).unwrap();
+        if constant_k {
+            m.set_override("thermal_conductivity_solid_w_per_m_k", 0.238, std::path::Path::new("test"));
+        }
+        let mut p = HeatParams {
+            laser_power_w: 0.0,
+            effects: vec![Effect::ContactConduction],
+            contact_conductance: ConductanceLaw::Liggghts,
+            contact_radius: ContactRadiusKind::Lens,
+            bottom: BottomKind::Adiabatic,
+            time_step_s: Some(1e-4),
+            dwell_time_s: 0.5,
+            output_interval_s: 0.05,
+            ..HeatParams::default()
+        };
+        edit(&mut p);
+        HeatConfig::new(&p, &m)
+    }
+
+    #[test]
+    fn the_case_follows_the_heat_configuration_and_refuses_what_liggghts_cannot_match() {
+        let run = ConductionRun { base_temperature_k: 443.15, hot_temperature_k: 473.15, hot_below_z_m: 1e-4 };
+        let case = |c: HeatConfig| ConductionCase::from_heat(&c, 2e6, 1.7e9, 0.34, run);
+        let ok = case(config(|_| {}, true).unwrap()).unwrap();
+        assert_eq!((ok.steps, ok.dump_every, ok.area_correction), (5000, 500, false));
+        assert_eq!(ok.conductivity_w_per_m_k, 0.238);
+        let script = conduction_script(&ok, "bed.data", "dump.t");
+        for line in ["timestep 0.0001\n", "run 5000\n", "area_correction no\n", "thermalCapacity peratomtype 1185.0\n", "set region hot property/atom Temp 473.15\n"] {
+            assert!(script.contains(line), "{line}");
+        }
+        assert!(!script.contains("youngsModulusOriginal"));
+        let corrected = case(config(|p| p.contact_radius = ContactRadiusKind::HertzCorrected, true).unwrap()).unwrap();
+        assert!(conduction_script(&corrected, "b", "d").contains("youngsModulusOriginal peratomtype 1700000000.0"));
+        use crate::stages::heat::Effect;
+        let refused: [(Box<dyn FnOnce(&mut crate::stages::heat::HeatParams)>, &str); 5] = [
+            (Box::new(|p| p.effects.push(Effect::GasConduction)), "gas"),
+            (Box::new(|p| p.contact_conductance = ConductanceLaw::BatchelorOBrien), "contact_conductance"),
+            (Box::new(|p| p.integrator = crate::thermal::Scheme::BackwardEuler), "explicit"),
+            (Box::new(|p| p.dwell_time_s = 0.50005), "whole number"),
+            (Box::new(|p| p.laser_power_w = 1.0), "laser"),
+        ];
+        for (edit, word) in refused {
+            let e = case(config(edit, true).unwrap()).unwrap_err().to_string();
+            assert!(e.contains(word), "{word}: {e}");
+        }
+        let e = case(config(|_| {}, false).unwrap()).unwrap_err().to_string();
+        assert!(e.contains("thermal_conductivity_solid_w_per_m_k") && e.contains("table"), "{e}");
+    }
+
     #[test]
     fn corrected_areas_differ_by_root_two_for_small_overlaps() {
         let r = area_correction_ratio(20e-6, 20e-6, 1e-9);
