@@ -780,8 +780,8 @@ const TRACK_SCENE: &str = "stages/validate/track.toml";
 
 /// The cost suite: every heat setting of the validation study's heat-cost
 /// section on the laser track (`stages/validate/track.toml`, the full-scale
-/// geometry), and every DEM setting of its DEM-cost section (the default
-/// deposition, 2000 particles; 500 on a 0.3 mm box in a quick run).
+/// geometry), and every DEM setting of its DEM-cost section (the cohesive
+/// default deposition at that section's size, 500 particles on 0.3 mm).
 pub fn cost_cases(quick: bool) -> Vec<Case> {
     use crate::analysis::study_cost_heat::{EXPLICIT_SAFETY, IMPLICIT_FACTORS};
     let mut out = Vec::new();
@@ -794,7 +794,8 @@ pub fn cost_cases(quick: bool) -> Vec<Case> {
         }
     }
     let d = crate::dem::PackParams::default();
-    let (n, side) = if quick { (500.0, 0.3e-3) } else { (d.particle_count as f64, d.box_x_m) };
+    let _ = quick;
+    let (n, side) = (crate::analysis::study_cost_dem::SIZE.0 as f64, crate::analysis::study_cost_dem::SIZE.1 * 1e-3);
     let mut dem = |s: f64, v: f64| out.push(case("cost", &format!("dem_safety_{s}_settle_{v:e}"), 1, &[("safety", s), ("settle", v), ("particles", n), ("side_m", side)]));
     for &s in &crate::analysis::study_cost_dem::SAFETY {
         dem(s, d.settle_max_speed_m_per_s);
@@ -878,8 +879,8 @@ fn study_table(name: &str) -> Vec<BTreeMap<String, String>> {
 }
 
 /// The cost suite's section: the Pareto table with seconds, the errors
-/// joined from the validation study's tables (full run only: a quick run's
-/// DEM cases are smaller than the study's).
+/// joined from the validation study's tables (full run only: the committed
+/// tables are the full study's).
 fn cost_summary(rows: &[Measurement], quick: bool, out: &Path) -> Result<String, Error> {
     let heat = study_table("cost_heat");
     let dem = study_table("cost_dem");

@@ -183,7 +183,7 @@ enum Command {
         /// Smaller cases, for a smoke run.
         #[arg(long)]
         quick: bool,
-        /// Run only these suites (pack, mie, absorb, heat; repeatable); their
+        /// Run only these suites (pack, mie, absorb, heat, cost, scaling; repeatable); their
         /// sections of BENCH.md are replaced, the others kept.
         #[arg(long)]
         suite: Vec<String>,

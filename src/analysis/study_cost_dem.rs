@@ -1,6 +1,8 @@
 //! Accuracy against cost: the DEM time-step safety and the settling
-//! criterion of `pack` (the cohesive deposition `pack_cohesive.toml` at the
-//! scale's packing count and box). Bulk solid fraction φ and mean
+//! criterion of `pack` (the cohesive deposition `pack_cohesive.toml` with
+//! [`SIZE`]'s 500 particles on a 0.3 mm box at the full and quick scales:
+//! the reference has 4× the steps and a long settle, which at 2000 particles
+//! would cost most of the study's budget; the tiny scale uses its packing size). Bulk solid fraction φ and mean
 //! coordination number Z of each setting against a reference with a smaller
 //! step and a stricter settling speed; cost in particle steps (steps ×
 //! particles, deterministic). The seed-to-seed spread of φ and Z at the
@@ -15,7 +17,7 @@ use super::csv::Table;
 use super::pareto::{self, Setting};
 use super::scenes::{Overrides, SceneSpec};
 use super::svg::Plot;
-use super::validate::{Ctx, Error, Section, Verdict, figure_path, table_path, verdict};
+use super::validate::{Ctx, Error, Scale, Section, Verdict, figure_path, table_path, verdict};
 use crate::dem::PackParams;
 
 const NAME: &str = "cost_dem";
@@ -29,6 +31,8 @@ pub(crate) const SETTLE_SPEED_M_PER_S: [f64; 4] = [8e-3, 4e-3, 2e-3, 1e-3];
 pub(crate) const REFERENCE: (f64, f64) = (0.0625, 5e-4);
 /// Extra seeds at the default setting (the noise floor).
 const SEEDS: [u64; 2] = [2, 3];
+/// Particles and box side [mm] of the deposition (full and quick scales).
+pub(crate) const SIZE: (u32, f64) = (500, 0.3);
 /// Tolerances: |Δφ| and |ΔZ|.
 const PHI_TOL: f64 = 0.01;
 const COORD_TOL: f64 = 0.1;
@@ -101,7 +105,7 @@ impl Data {
 pub(crate) struct CostDem;
 
 fn run_one(ctx: &mut Ctx<'_>, safety: f64, settle: f64, seed: u64) -> Result<Row, Error> {
-    let (n, side) = (ctx.spec.pack_count, ctx.spec.pack_box_mm);
+    let (n, side) = if ctx.scale == Scale::Tiny { (ctx.spec.pack_count, ctx.spec.pack_box_mm) } else { SIZE };
     let o = Overrides::new()
         .set("pack.particle_count", n as i64)
         .set("pack.box_x_mm", side)

@@ -53,14 +53,16 @@ impl TrackGeometry {
     /// The overrides of the track in a box of side `side_mm` (the scan line
     /// centred in it).
     pub fn overrides(&self, side_mm: f64) -> Overrides {
+        // Rounded to 1e-9 mm so the scene file reads as written (0.3 + 0.15 = 0.45, not 0.44999999999999996).
+        let tidy = |x: f64| (x * 1e9).round() / 1e9;
         let (c, h) = (0.5 * side_mm, self.beam_radius_um * 1e-3);
         Overrides::new()
             .set("pack.particle_count", self.count(side_mm) as i64)
             .set("pack.box_x_mm", side_mm)
             .set("pack.box_y_mm", side_mm)
             .set("absorb.beam_radius_um", self.beam_radius_um)
-            .set_list("absorb.scan_start_mm", &[c - h, c])
-            .set_list("absorb.scan_end_mm", &[c + h, c])
+            .set_list("absorb.scan_start_mm", &[tidy(c - h), tidy(c)])
+            .set_list("absorb.scan_end_mm", &[tidy(c + h), tidy(c)])
             .set("absorb.rays_per_position", self.rays as i64)
             .set("heat.laser_power_w", self.power_w())
             .set("heat.beam_radius_um", self.beam_radius_um)
@@ -184,6 +186,6 @@ mod tests {
         assert_eq!(q.count(0.3), 500);
         assert!((f.power_w() - 5.0).abs() < 1e-12 && (q.power_w() / q.beam_radius_um - f.power_w() / f.beam_radius_um).abs() < 1e-15);
         let o = f.overrides(0.6).text();
-        assert!(o.contains("scan_start_mm = [0.15") && o.contains("scan_end_mm = [0.45"), "{o}");
+        assert!(o.contains("scan_start_mm = [0.15, 0.3]") && o.contains("scan_end_mm = [0.45, 0.3]"), "{o}");
     }
 }
