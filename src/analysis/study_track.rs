@@ -474,7 +474,7 @@ impl Section for Track {
              deposited in a {:.2} × {:.2} mm² periodic box, a beam of 1/e² radius {:.0} µm and {} W moving at {} m/s along \
              a {:.2} mm line through the box centre (the default scene's bed and beam at the full scale; smaller scales \
              shrink box, beam and line together at the same areal density and P/w), the default `[heat]` with every \
-             effect on, preheat {:.2} K, a dwell of {:.0} ms after the beam leaves ({:.2} ms), and the `analyze` stage. \
+             effect on, preheat {:.2} K, a dwell of {:.0} ms after the beam leaves the bed at {:.2} ms, and the `analyze` stage. \
              Tables: `{}`, `{}`, `{}`, `{}`.\n\n",
             d.particles,
             d.side_m * 1e3,
