@@ -149,7 +149,7 @@ pub fn cases(quick: bool) -> Vec<Case> {
         out.push(case("absorb", "trace_20k_bed", t, &[("rays", rays)]));
     }
     out.extend(heat_cases(quick));
-    out.extend(cost_cases(quick));
+    out.extend(cost_cases());
     out.extend(scaling_cases(quick));
     out
 }
@@ -781,8 +781,9 @@ const TRACK_SCENE: &str = "stages/validate/track.toml";
 /// The cost suite: every heat setting of the validation study's heat-cost
 /// section on the laser track (`stages/validate/track.toml`, the full-scale
 /// geometry), and every DEM setting of its DEM-cost section (the cohesive
-/// default deposition at that section's size, 500 particles on 0.3 mm).
-pub fn cost_cases(quick: bool) -> Vec<Case> {
+/// default deposition at that section's size, 500 particles on 0.3 mm); the
+/// same cases in a quick run (they are the study's settings).
+pub fn cost_cases() -> Vec<Case> {
     use crate::analysis::study_cost_heat::{EXPLICIT_SAFETY, IMPLICIT_FACTORS};
     let mut out = Vec::new();
     for &f in &EXPLICIT_SAFETY {
@@ -794,7 +795,6 @@ pub fn cost_cases(quick: bool) -> Vec<Case> {
         }
     }
     let d = crate::dem::PackParams::default();
-    let _ = quick;
     let (n, side) = (crate::analysis::study_cost_dem::SIZE.0 as f64, crate::analysis::study_cost_dem::SIZE.1 * 1e-3);
     let mut dem = |s: f64, v: f64| out.push(case("cost", &format!("dem_safety_{s}_settle_{v:e}"), 1, &[("safety", s), ("settle", v), ("particles", n), ("side_m", side)]));
     for &s in &crate::analysis::study_cost_dem::SAFETY {
@@ -1051,7 +1051,7 @@ mod cost_tests {
 
     #[test]
     fn cost_cases_cover_the_study_settings() {
-        let c = cost_cases(false);
+        let c = cost_cases();
         assert_eq!(c.iter().filter(|c| c.label.starts_with("heat_")).count(), 12);
         assert!(c.iter().any(|c| c.label == "dem_safety_0.25_settle_2e-3"));
         assert_eq!(scaling_cases(true).len(), 2);
