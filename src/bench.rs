@@ -149,7 +149,7 @@ pub fn cases(quick: bool) -> Vec<Case> {
         out.push(case("absorb", "trace_20k_bed", t, &[("rays", rays)]));
     }
     out.extend(heat_cases(quick));
-    out.extend(cost_cases(quick));
+    out.extend(cost_cases());
     out.extend(scaling_cases(quick));
     out
 }
@@ -780,9 +780,10 @@ const TRACK_SCENE: &str = "stages/validate/track.toml";
 
 /// The cost suite: every heat setting of the validation study's heat-cost
 /// section on the laser track (`stages/validate/track.toml`, the full-scale
-/// geometry), and every DEM setting of its DEM-cost section (the default
-/// deposition, 2000 particles; 500 on a 0.3 mm box in a quick run).
-pub fn cost_cases(quick: bool) -> Vec<Case> {
+/// geometry), and every DEM setting of its DEM-cost section (the cohesive
+/// default deposition at that section's size, 500 particles on 0.3 mm); the
+/// same cases in a quick run (they are the study's settings).
+pub fn cost_cases() -> Vec<Case> {
     use crate::analysis::study_cost_heat::{EXPLICIT_SAFETY, IMPLICIT_FACTORS};
     let mut out = Vec::new();
     for &f in &EXPLICIT_SAFETY {
@@ -794,7 +795,7 @@ pub fn cost_cases(quick: bool) -> Vec<Case> {
         }
     }
     let d = crate::dem::PackParams::default();
-    let (n, side) = if quick { (500.0, 0.3e-3) } else { (d.particle_count as f64, d.box_x_m) };
+    let (n, side) = (crate::analysis::study_cost_dem::SIZE.0 as f64, crate::analysis::study_cost_dem::SIZE.1 * 1e-3);
     let mut dem = |s: f64, v: f64| out.push(case("cost", &format!("dem_safety_{s}_settle_{v:e}"), 1, &[("safety", s), ("settle", v), ("particles", n), ("side_m", side)]));
     for &s in &crate::analysis::study_cost_dem::SAFETY {
         dem(s, d.settle_max_speed_m_per_s);
@@ -878,8 +879,8 @@ fn study_table(name: &str) -> Vec<BTreeMap<String, String>> {
 }
 
 /// The cost suite's section: the Pareto table with seconds, the errors
-/// joined from the validation study's tables (full run only: a quick run's
-/// DEM cases are smaller than the study's).
+/// joined from the validation study's tables (full run only: the committed
+/// tables are the full study's).
 fn cost_summary(rows: &[Measurement], quick: bool, out: &Path) -> Result<String, Error> {
     let heat = study_table("cost_heat");
     let dem = study_table("cost_dem");
@@ -1050,7 +1051,7 @@ mod cost_tests {
 
     #[test]
     fn cost_cases_cover_the_study_settings() {
-        let c = cost_cases(false);
+        let c = cost_cases();
         assert_eq!(c.iter().filter(|c| c.label.starts_with("heat_")).count(), 12);
         assert!(c.iter().any(|c| c.label == "dem_safety_0.25_settle_2e-3"));
         assert_eq!(scaling_cases(true).len(), 2);
