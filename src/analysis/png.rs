@@ -1,12 +1,13 @@
-//! A minimal PNG writer for 8-bit RGB images, without a dependency: the
-//! image data goes into zlib "stored" (uncompressed) deflate blocks, so the
-//! file is larger than a compressed one but valid for every reader.
+//! A minimal PNG writer for 8-bit RGB images. The image data is deflated by
+//! `flate2` (its pure-Rust zlib-rs backend, already built for polars' Parquet
+//! reader), at a fixed level, so the bytes depend only on the image and the
+//! locked crate versions.
 //!
 //! Formats: PNG, W3C Recommendation "Portable Network Graphics (PNG)
 //! Specification (Second Edition)" (2003), ISO/IEC 15948:2004 (signature,
 //! IHDR/IDAT/IEND chunks, filter type 0 per scanline, CRC-32 over chunk type
 //! and data); zlib, P. Deutsch & J.-L. Gailly, RFC 1950 (1996) (CMF/FLG header,
-//! Adler-32 trailer); deflate stored blocks, P. Deutsch, RFC 1951 (1996) §3.2.4.
+//! Adler-32 trailer); deflate, P. Deutsch, RFC 1951 (1996).
 
 /// CRC-32 (ISO 3309 / ITU-T V.42 polynomial 0xEDB88320, reflected), as PNG uses.
 pub fn crc32(bytes: &[u8]) -> u32 {
@@ -45,21 +46,13 @@ fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
     out.extend_from_slice(&crc.to_be_bytes());
 }
 
-/// The zlib stream of `raw` in stored deflate blocks (at most 65 535 bytes each).
-fn zlib_stored(raw: &[u8]) -> Vec<u8> {
-    // CMF 0x78 (deflate, 32 KiB window), FLG 0x01: (0x78 · 256 + 0x01) is a multiple of 31.
-    let mut z = vec![0x78, 0x01];
-    let blocks: Vec<&[u8]> = if raw.is_empty() { vec![&[][..]] } else { raw.chunks(65_535).collect() };
-    let last = blocks.len() - 1;
-    for (k, b) in blocks.iter().enumerate() {
-        z.push(u8::from(k == last)); // BFINAL, BTYPE = 00 (stored)
-        let len = b.len() as u16;
-        z.extend_from_slice(&len.to_le_bytes());
-        z.extend_from_slice(&(!len).to_le_bytes());
-        z.extend_from_slice(b);
-    }
-    z.extend_from_slice(&adler32(raw).to_be_bytes());
-    z
+/// The zlib stream of `raw`, deflated at level 6 (zlib's default trade-off).
+fn zlib(raw: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut z = flate2::write::ZlibEncoder::new(Vec::with_capacity(raw.len() / 4), flate2::Compression::new(6));
+    // Writing into a Vec cannot fail.
+    z.write_all(raw).expect("deflate into memory");
+    z.finish().expect("deflate into memory")
 }
 
 /// The PNG file of a `width` × `height` 8-bit RGB image, rows top to bottom,
@@ -81,7 +74,7 @@ pub fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Option<Vec<u8>> {
         raw.push(0); // filter type None
         raw.extend_from_slice(r);
     }
-    chunk(&mut out, b"IDAT", &zlib_stored(&raw));
+    chunk(&mut out, b"IDAT", &zlib(&raw));
     chunk(&mut out, b"IEND", &[]);
     Some(out)
 }
@@ -101,38 +94,31 @@ mod tests {
         assert_eq!(crc32(b"IEND"), 0xAE42_6082);
     }
 
-    /// Structure: signature, IHDR with the size, IDAT whose stored blocks
-    /// hold the filtered rows, IEND last; bad sizes are refused.
+    /// Structure: signature, IHDR with the size, IDAT whose zlib stream
+    /// inflates to the filtered rows with the Adler-32 of RFC 1950 (computed
+    /// here, independently of the encoder) as its trailer, IEND last; a
+    /// compressible image is compressed; bad sizes are refused.
     #[test]
     fn encodes_a_readable_structure() {
-        let (w, h) = (300u32, 250u32); // raw data larger than one stored block
-        let rgb: Vec<u8> = (0..3 * w * h).map(|i| (i % 251) as u8).collect();
+        use std::io::Read;
+        let (w, h) = (300u32, 250u32);
+        let rgb: Vec<u8> = (0..3 * w * h).map(|i| ((i / 3 / w) % 7 * 30) as u8).collect();
         let png = encode_rgb8(w, h, &rgb).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
         assert_eq!(&png[12..16], b"IHDR");
         assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), w);
         assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), h);
         assert_eq!(&png[png.len() - 8..png.len() - 4], b"IEND");
-        // Inflate the stored blocks by hand and compare with the filtered rows.
         let idat_len = u32::from_be_bytes(png[33..37].try_into().unwrap()) as usize;
         assert_eq!(&png[37..41], b"IDAT");
         let z = &png[41..41 + idat_len];
         assert_eq!((z[0] as u32 * 256 + z[1] as u32) % 31, 0);
-        let (mut at, mut raw) = (2usize, Vec::new());
-        loop {
-            let fin = z[at] & 1;
-            let len = u16::from_le_bytes([z[at + 1], z[at + 2]]) as usize;
-            let nlen = u16::from_le_bytes([z[at + 3], z[at + 4]]);
-            assert_eq!(nlen, !(len as u16));
-            raw.extend_from_slice(&z[at + 5..at + 5 + len]);
-            at += 5 + len;
-            if fin == 1 {
-                break;
-            }
-        }
-        assert_eq!(u32::from_be_bytes(z[at..at + 4].try_into().unwrap()), adler32(&raw));
+        let mut raw = Vec::new();
+        flate2::read::ZlibDecoder::new(z).read_to_end(&mut raw).unwrap();
         assert_eq!(raw.len(), (3 * w as usize + 1) * h as usize);
         assert_eq!(&raw[1..1 + 3 * w as usize], &rgb[..3 * w as usize]);
+        assert_eq!(u32::from_be_bytes(z[z.len() - 4..].try_into().unwrap()), adler32(&raw));
+        assert!(png.len() < rgb.len() / 20, "{} bytes for {} of pixels", png.len(), rgb.len());
         assert!(encode_rgb8(0, 1, &[]).is_none());
         assert!(encode_rgb8(2, 2, &[0; 5]).is_none());
     }
