@@ -718,6 +718,24 @@ fn print_heat_summary(outcomes: &[pipeline::Outcome]) {
         u("links"),
         u("contacts")
     );
+    if o.report.contains_key("mechanics_updates") {
+        println!(
+            "heat: densification of the {} heated particles: solid fraction {:.4} -> {:.4}; mean displacement {:.3} µm, largest displacement {:.3} µm",
+            u("heated_particles"),
+            f("solid_fraction_initial"),
+            f("solid_fraction_final"),
+            f("mean_displacement_final_m") * 1e6,
+            f("largest_displacement_m") * 1e6
+        );
+        println!(
+            "heat: mechanics {} updates, {} sweeps ({} unconverged); largest residual {:.2e} m, largest neck-distance error {:.2e} m",
+            u("mechanics_updates"),
+            u("mechanics_sweeps"),
+            u("mechanics_unconverged_updates"),
+            f("mechanics_largest_residual_m"),
+            f("mechanics_largest_neck_error_m")
+        );
+    }
 }
 
 /// The scene's headline numbers from the analyze stage's report, and where to look.

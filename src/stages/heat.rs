@@ -29,8 +29,12 @@
 //! artifact carries a `temperature_k` column (the import stage does not
 //! write one yet), which then gives each particle's initial temperature.
 
-use super::slots::{ABSORB_SUMMARY, ABSORPTION_MAP, DOMAIN, ENERGY_LEDGER, NECKS, PARTICLES, PEAK_TEMPERATURE, THERMAL_FRAMES};
-use crate::sinter::{ArrheniusViscosity, BedSintering, ConstantViscosity, NeckRow, Pokluda, SinterParams, Sinterer, SurfaceTension, ViscosityLaw};
+use super::slots::{ABSORB_SUMMARY, ABSORPTION_MAP, DENSIFICATION, DOMAIN, ENERGY_LEDGER, NECKS, PARTICLES, PARTICLE_POSITIONS, PEAK_TEMPERATURE, THERMAL_FRAMES};
+use crate::geometry::{PeriodicBox, Vec3};
+use crate::sinter::{
+    ArrheniusViscosity, BedSintering, ConstantViscosity, Mechanics, MechanicsParams, MechanicsSummary, NeckRow, Pokluda, SinterParams, Sinterer, SinteringMechanics,
+    SurfaceTension, ViscosityLaw, region_solid_fraction,
+};
 use crate::pipeline::error::{non_negative, positive};
 use crate::pipeline::material::PropertyValue;
 use crate::pipeline::stage::params_from;
@@ -58,6 +62,7 @@ pub enum Effect {
     ConvectionLoss,
     PhaseChange,
     Sintering,
+    Mechanics,
 }
 
 /// The bottom boundary as a scene names it.
@@ -130,6 +135,16 @@ pub struct HeatParams {
     pub sintering_melt_fraction_threshold: f64,
     /// `sintering`: a constant melt viscosity [Pa s]; unset: the material's Arrhenius law.
     pub sintering_viscosity_pa_s: Option<f64>,
+    /// `mechanics`: process time between two updates of the positions [s].
+    pub mechanics_interval_s: f64,
+    /// `mechanics`: largest constraint correction of a converged sweep [m].
+    pub mechanics_tolerance_m: f64,
+    /// `mechanics`: most projection sweeps per update.
+    pub mechanics_max_sweeps: u32,
+    /// `mechanics`: gravitational acceleration [m/s²].
+    pub mechanics_gravity_m_per_s2: f64,
+    /// `mechanics`: viscosity of the gas a particle without contact falls through [Pa s].
+    pub mechanics_gas_viscosity_pa_s: f64,
 }
 
 impl Default for HeatParams {
@@ -159,6 +174,11 @@ impl Default for HeatParams {
             max_steps: 20_000_000,
             sintering_melt_fraction_threshold: SinterParams::default().melt_fraction_threshold,
             sintering_viscosity_pa_s: None,
+            mechanics_interval_s: MechanicsParams::default().interval_s,
+            mechanics_tolerance_m: MechanicsParams::default().tolerance_m,
+            mechanics_max_sweeps: MechanicsParams::default().max_sweeps,
+            mechanics_gravity_m_per_s2: MechanicsParams::default().gravity_m_per_s2,
+            mechanics_gas_viscosity_pa_s: MechanicsParams::default().gas_viscosity_pa_s,
         }
     }
 }
@@ -234,6 +254,8 @@ pub struct HeatConfig {
     pub losses: Option<LossConfig>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sintering: Option<SinterConfig>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mechanics: Option<MechanicsParams>,
 }
 
 fn temp_function(m: &Material, key: &str) -> Result<TempFunction, ConfigError> {
@@ -367,6 +389,32 @@ impl HeatConfig {
         } else {
             None
         };
+        let mechanics = if on(Effect::Mechanics) {
+            if sintering.is_none() {
+                return Err(ParamError::new("effects", "mechanics", "needs the `sintering` effect (the positions follow the necks)").into());
+            }
+            positive("mechanics_interval_s", p.mechanics_interval_s)?;
+            positive("mechanics_tolerance_m", p.mechanics_tolerance_m)?;
+            if p.mechanics_max_sweeps == 0 {
+                return Err(ParamError::new("mechanics_max_sweeps", p.mechanics_max_sweeps, "must be at least 1").into());
+            }
+            non_negative("mechanics_gravity_m_per_s2", p.mechanics_gravity_m_per_s2)?;
+            positive("mechanics_gas_viscosity_pa_s", p.mechanics_gas_viscosity_pa_s)?;
+            let mu = material_value(m, "sliding_friction")?;
+            non_negative("sliding_friction", mu).map_err(|e| e.within("material"))?;
+            Some(MechanicsParams {
+                gravity_m_per_s2: p.mechanics_gravity_m_per_s2,
+                gas_viscosity_pa_s: p.mechanics_gas_viscosity_pa_s,
+                density_kg_per_m3: density,
+                sliding_friction: mu,
+                interval_s: p.mechanics_interval_s,
+                tolerance_m: p.mechanics_tolerance_m,
+                max_sweeps: p.mechanics_max_sweeps,
+                ..MechanicsParams::default()
+            })
+        } else {
+            None
+        };
         let bottom_temperature_k = match p.bottom {
             BottomKind::Fixed => {
                 let t = p.bottom_temperature_k.unwrap_or(p.preheat_k);
@@ -397,6 +445,7 @@ impl HeatConfig {
             gas,
             losses,
             sintering,
+            mechanics,
         })
     }
 
@@ -543,31 +592,88 @@ pub struct HeatResult {
     pub necks: Option<Vec<NeckRow>>,
     /// Touching contacts the sintering watched.
     pub sintering_contacts: usize,
+    /// `particle_positions` and `densification` (`None`: mechanics off).
+    pub mechanics: Option<MechanicsResult>,
 }
 
-/// The sintering of a run, dispatched once on the viscosity law.
+/// Voxels per radius of the smallest heated particle in the solid-fraction
+/// measure of `densification` ([`region_solid_fraction`]).
+pub const DENSIFICATION_VOXELS_PER_RADIUS: f64 = 4.0;
+
+/// One row of `particle_positions`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct PositionRow {
+    pub frame_index: u32,
+    pub time_s: f64,
+    pub particle_id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub z_m: f64,
+    pub displacement_m: f64,
+}
+
+/// One row of `densification`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct DensificationRow {
+    pub frame_index: u32,
+    pub time_s: f64,
+    pub heated_particles: u32,
+    pub solid_fraction: f64,
+    pub mean_displacement_m: f64,
+    pub max_displacement_m: f64,
+}
+
+/// The sintering (and mechanics) of a run, dispatched once on the viscosity law.
 enum Sintering {
-    Arrhenius(BedSintering<Pokluda, ArrheniusViscosity>),
-    Constant(BedSintering<Pokluda, ConstantViscosity>),
+    Arrhenius(SinteringMechanics<Pokluda, ArrheniusViscosity>),
+    Constant(SinteringMechanics<Pokluda, ConstantViscosity>),
+}
+
+/// The `mechanics` part of a run.
+pub struct MechanicsResult {
+    /// `particle_positions` rows.
+    pub positions: Vec<PositionRow>,
+    /// `densification` rows.
+    pub densification: Vec<DensificationRow>,
+    pub summary: MechanicsSummary,
+    /// Particles of the heated region.
+    pub heated_particles: usize,
 }
 
 impl Sintering {
-    fn new(c: &SinterConfig, sys: &ThermalSystem) -> Self {
-        fn make<V: ViscosityLaw>(c: &SinterConfig, v: V, sys: &ThermalSystem) -> BedSintering<Pokluda, V> {
+    fn new(c: &SinterConfig, mech: Option<&MechanicsParams>, sys: &ThermalSystem) -> Result<Self, thermal::ThermalError> {
+        fn make<V: ViscosityLaw>(c: &SinterConfig, v: V, mech: Option<&MechanicsParams>, sys: &ThermalSystem) -> Result<SinteringMechanics<Pokluda, V>, thermal::ThermalError> {
             let params = SinterParams {
                 melt_fraction_threshold: c.melt_fraction_threshold,
                 surface_tension: SurfaceTension::Constant { surface_tension_n_per_m: c.surface_tension_n_per_m },
             };
-            BedSintering::new(Sinterer::new(Pokluda, v, params), sys)
+            let bed = BedSintering::new(Sinterer::new(Pokluda, v, params), sys);
+            let mechanics = match mech {
+                Some(p) => {
+                    let ps = &sys.bed.particles;
+                    let [bx, by] = sys.bed.box_m;
+                    Some(Mechanics::with_params(
+                        p.clone(),
+                        ps.iter().map(|q| q.id).collect(),
+                        ps.iter().map(|q| Vec3::from_array(q.center_m)).collect(),
+                        ps.iter().map(|q| q.radius_m).collect(),
+                        PeriodicBox::new(bx, by),
+                        &bed.contacts,
+                    )?)
+                }
+                None => None,
+            };
+            Ok(SinteringMechanics::new(bed, mechanics))
         }
-        match c.viscosity {
+        Ok(match c.viscosity {
             ViscosityConfig::Arrhenius { reference_viscosity_pa_s, reference_temperature_k, activation_energy_j_per_mol } => Self::Arrhenius(make(
                 c,
                 ArrheniusViscosity { reference_viscosity_pa_s, reference_temperature_k, activation_energy_j_per_mol },
+                mech,
                 sys,
-            )),
-            ViscosityConfig::Constant { viscosity_pa_s } => Self::Constant(make(c, ConstantViscosity { viscosity_pa_s }, sys)),
-        }
+            )?),
+            ViscosityConfig::Constant { viscosity_pa_s } => Self::Constant(make(c, ConstantViscosity { viscosity_pa_s }, mech, sys)?),
+        })
     }
     fn hook(&mut self) -> &mut dyn thermal::StepHook {
         match self {
@@ -575,12 +681,63 @@ impl Sintering {
             Self::Constant(b) => b,
         }
     }
-    fn into_rows(self) -> (Vec<NeckRow>, usize) {
+    #[allow(clippy::type_complexity)]
+    fn into_parts(self) -> (Vec<NeckRow>, usize, Option<(Vec<(u32, f64, Vec<Vec3>)>, Mechanics)>) {
+        fn parts<V: ViscosityLaw>(b: SinteringMechanics<Pokluda, V>) -> (Vec<NeckRow>, usize, Option<(Vec<(u32, f64, Vec<Vec3>)>, Mechanics)>) {
+            let n = b.sintering.contacts.len();
+            (b.sintering.rows, n, b.mechanics.map(|m| (b.frames, m)))
+        }
         match self {
-            Self::Arrhenius(b) => (b.rows, b.contacts.len()),
-            Self::Constant(b) => (b.rows, b.contacts.len()),
+            Self::Arrhenius(b) => parts(b),
+            Self::Constant(b) => parts(b),
         }
     }
+}
+
+/// Rows of `particle_positions` and `densification` from the centres at every
+/// frame; the heated region is the particles whose peak temperature reached
+/// `melt_onset_k` during the run.
+pub fn mechanics_rows(frames: &[(u32, f64, Vec<Vec3>)], m: &Mechanics, peaks: &[thermal::Peak], melt_onset_k: f64) -> MechanicsResult {
+    use rayon::prelude::*;
+    let heated: Vec<bool> = peaks.iter().map(|p| p.max_temperature_k >= melt_onset_k).collect();
+    let heated_particles = heated.iter().filter(|&&h| h).count();
+    let voxel_m = m.radii_m.iter().zip(&heated).filter(|(_, h)| **h).map(|(r, _)| *r).fold(f64::INFINITY, f64::min) / DENSIFICATION_VOXELS_PER_RADIUS;
+    let mut positions = Vec::with_capacity(frames.len() * m.ids.len());
+    for (frame_index, time_s, centres) in frames {
+        for (i, c) in centres.iter().enumerate() {
+            let w = m.periodic.wrap(*c);
+            positions.push(PositionRow {
+                frame_index: *frame_index,
+                time_s: *time_s,
+                particle_id: m.ids[i],
+                x_m: w.x,
+                y_m: w.y,
+                z_m: w.z,
+                displacement_m: (*c - m.reference_m[i]).norm(),
+            });
+        }
+    }
+    let densification = frames
+        .par_iter()
+        .map(|(frame_index, time_s, centres)| {
+            let (mut sum, mut max) = (0.0, 0.0_f64);
+            for (i, c) in centres.iter().enumerate().filter(|(i, _)| heated[*i]) {
+                let d = (*c - m.reference_m[i]).norm();
+                sum += d;
+                max = max.max(d);
+            }
+            let solid_fraction = if heated_particles > 0 { region_solid_fraction(centres, &m.radii_m, m.periodic, &heated, voxel_m) } else { f64::NAN };
+            DensificationRow {
+                frame_index: *frame_index,
+                time_s: *time_s,
+                heated_particles: heated_particles as u32,
+                solid_fraction,
+                mean_displacement_m: if heated_particles > 0 { sum / heated_particles as f64 } else { 0.0 },
+                max_displacement_m: max,
+            }
+        })
+        .collect();
+    MechanicsResult { positions, densification, summary: m.summary, heated_particles }
 }
 
 /// Runs the heat physics on a bed and a source (the stage without artifacts).
@@ -604,7 +761,7 @@ pub fn simulate(
     let rp = cfg.run_params(src.end_time_s() + cfg.dwell_time_s);
     let ids: Vec<u32> = sys.bed.particles.iter().map(|p| p.id).collect();
     let (mut frames, mut ledger) = (Vec::new(), Vec::new());
-    let mut sintering = cfg.sintering.as_ref().map(|c| Sintering::new(c, &sys));
+    let mut sintering = cfg.sintering.as_ref().map(|c| Sintering::new(c, cfg.mechanics.as_ref(), &sys)).transpose()?;
     let hook = sintering.as_mut().map(|s| s.hook());
     let summary = thermal::run_with_hook(&sys, src, &initial, &rp, hook, &mut |f| {
         for (i, s) in f.states.iter().enumerate() {
@@ -644,9 +801,12 @@ pub fn simulate(
             final_melt_fraction: s.melt_fraction,
         })
         .collect();
-    let (necks, sintering_contacts) = match sintering.map(Sintering::into_rows) {
-        Some((rows, n)) => (Some(rows), n),
-        None => (None, 0),
+    let (necks, sintering_contacts, mechanics) = match sintering.map(Sintering::into_parts) {
+        Some((rows, n, mech)) => {
+            let onset = cfg.material.phase.as_ref().map_or(f64::INFINITY, |ph| ph.melt_onset_k);
+            (Some(rows), n, mech.map(|(frames, m)| mechanics_rows(&frames, &m, &summary.peaks, onset)))
+        }
+        None => (None, 0, None),
     };
     Ok(HeatResult {
         frames,
@@ -658,6 +818,7 @@ pub fn simulate(
         summary,
         necks,
         sintering_contacts,
+        mechanics,
     })
 }
 
@@ -672,7 +833,7 @@ impl Stage for Heat {
         &[PARTICLES, DOMAIN, ABSORPTION_MAP, ABSORB_SUMMARY]
     }
     fn outputs() -> &'static [Slot] {
-        &[THERMAL_FRAMES, ENERGY_LEDGER, PEAK_TEMPERATURE, NECKS]
+        &[THERMAL_FRAMES, ENERGY_LEDGER, PEAK_TEMPERATURE, NECKS, PARTICLE_POSITIONS, DENSIFICATION]
     }
     fn defaults() -> Value {
         serde_json::to_value(HeatParams::default()).unwrap_or(Value::Null)
@@ -717,6 +878,10 @@ impl Stage for Heat {
         if let Some(necks) = &r.necks {
             io.output(&NECKS, from_rows(&NECKS, necks)?)?;
         }
+        if let Some(m) = &r.mechanics {
+            io.output(&PARTICLE_POSITIONS, from_rows(&PARTICLE_POSITIONS, &m.positions)?)?;
+            io.output(&DENSIFICATION, from_rows(&DENSIFICATION, &m.densification)?)?;
+        }
 
         let last = r.ledger.last().copied();
         let peak = r.peaks.iter().map(|p| p.t_max_k).fold(f64::NAN, f64::max);
@@ -748,6 +913,20 @@ impl Stage for Heat {
             report.insert("necks_final".into(), Value::from(last.len()));
             report.insert("max_neck_radius_m".into(), Value::from(last.iter().map(|n| n.neck_radius_m).fold(0.0, f64::max)));
             report.insert("max_neck_theta_rad".into(), Value::from(last.iter().map(|n| n.theta_rad).fold(0.0, f64::max)));
+        }
+        if let Some(m) = &r.mechanics {
+            let (first, last) = (m.densification.first(), m.densification.last());
+            report.insert("heated_particles".into(), Value::from(m.heated_particles));
+            report.insert("solid_fraction_initial".into(), Value::from(first.map_or(f64::NAN, |d| d.solid_fraction)));
+            report.insert("solid_fraction_final".into(), Value::from(last.map_or(f64::NAN, |d| d.solid_fraction)));
+            report.insert("mean_displacement_final_m".into(), Value::from(last.map_or(0.0, |d| d.mean_displacement_m)));
+            let largest = m.positions.iter().map(|p| p.displacement_m).fold(0.0, f64::max);
+            report.insert("largest_displacement_m".into(), Value::from(largest));
+            report.insert("mechanics_updates".into(), Value::from(m.summary.steps));
+            report.insert("mechanics_sweeps".into(), Value::from(m.summary.sweeps));
+            report.insert("mechanics_unconverged_updates".into(), Value::from(m.summary.unconverged_steps));
+            report.insert("mechanics_largest_residual_m".into(), Value::from(m.summary.largest_residual_m));
+            report.insert("mechanics_largest_neck_error_m".into(), Value::from(m.summary.largest_neck_error_m));
         }
         Ok(report)
     }

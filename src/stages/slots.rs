@@ -359,3 +359,38 @@ pub const NECKS: Slot = Slot {
         ])
     },
 };
+
+/// Centres of every particle at every output frame under the `mechanics` effect of `heat` (optional).
+pub const PARTICLE_POSITIONS: Slot = Slot {
+    name: "particle_positions",
+    doc: "per output frame and particle: the centre (x, y wrapped into the box) and the displacement from the initial bed; sorted by (frame_index, particle_id); written only with the `mechanics` effect",
+    optional: true,
+    schema: || {
+        schema(&[
+            ("frame_index", DataType::UInt32),
+            ("time_s", DataType::Float64),
+            ("particle_id", DataType::UInt32),
+            ("x_m", DataType::Float64),
+            ("y_m", DataType::Float64),
+            ("z_m", DataType::Float64),
+            ("displacement_m", DataType::Float64),
+        ])
+    },
+};
+
+/// Densification of the heated region under the `mechanics` effect of `heat` (optional).
+pub const DENSIFICATION: Slot = Slot {
+    name: "densification",
+    doc: "per output frame: the heated region (particles whose peak temperature reached the melting onset), its solid fraction (sphere volume over the volume of the particles' surface-Voronoi cells clipped at 2R and the floor, counted on voxels of R_min/4) and the mean and largest displacement of its particles from the initial bed; sorted by frame_index; written only with the `mechanics` effect",
+    optional: true,
+    schema: || {
+        schema(&[
+            ("frame_index", DataType::UInt32),
+            ("time_s", DataType::Float64),
+            ("heated_particles", DataType::UInt32),
+            ("solid_fraction", DataType::Float64),
+            ("mean_displacement_m", DataType::Float64),
+            ("max_displacement_m", DataType::Float64),
+        ])
+    },
+};

@@ -137,6 +137,8 @@ pub struct StepView<'a> {
     /// States at the start and at the end of the step.
     pub start: &'a [PhaseState],
     pub end: &'a [PhaseState],
+    /// An output frame follows this step (its end is an output time).
+    pub output_follows: bool,
 }
 
 /// A process advanced beside the heat conduction by operator splitting (module doc).
@@ -464,7 +466,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
                 }
             }
             if let Some(hk) = hook.as_deref_mut() {
-                hk.after_step(&StepView { time_s: t_start, dt_s: dt, start: &start, end: &st }, &mut self.contact_radius_m)?;
+                hk.after_step(&StepView { time_s: t_start, dt_s: dt, start: &start, end: &st, output_follows: hit }, &mut self.contact_radius_m)?;
             }
             if summary.steps >= p.max_steps && t < p.end_time_s {
                 return Err(ThermalError::TooManySteps { steps: summary.steps, time_s: t, step_s: dt });

@@ -1,0 +1,886 @@
+//! Granular mechanics of a sintering bed over seconds: the `mechanics`
+//! effect of the `heat` stage.
+//!
+//! **Why not inertial DEM.** The Rayleigh step of real PA12 (E ≈ 1.7 GPa,
+//! R ≈ 25 µm) is about 1e-7 s, and necks grow for seconds: 1e7 steps of the
+//! whole bed. But the two time scales are far apart: an elastic or frictional
+//! disturbance of a 25 µm particle relaxes in ~1e-7 s (and a free particle
+//! falls one radius in the gas in ~0.5 ms), while a neck changes its centre
+//! distance on the viscous time a₀η/γ ≈ 1e-3–1e2 s (η = 1e2–1e12 Pa s,
+//! γ = 0.035 N/m). Between two mechanics updates the granular assembly is
+//! therefore in mechanical equilibrium for the current necks, and the
+//! scheme below computes that equilibrium (quasi-static mechanics) instead of
+//! the elastic transient.
+//!
+//! **The scheme** (one mechanics step at the end of the thermal steps that
+//! add up to `interval_s`, and at every output frame):
+//! 1. *Necks as distance constraints.* A contact whose neck has grown
+//!    (θ > 0) holds its centre distance at `d* = d₀ − Δ(θ)`, where d₀ is its
+//!    distance in the initial bed and Δ(θ) = 2a₀ − d(θ) = a₀ (2 − 2 (a/a₀)
+//!    cos θ) the centre approach of the Pokluda doublet of the same neck
+//!    angle, with the volume-conserving sphere radius
+//!    a(θ) = a₀ (4/((1+cos θ)²(2−cos θ)))^{1/3} (O. Pokluda, C. T. Bellehumeur
+//!    & J. Vlachopoulos, "Modification of Frenkel's model for sintering",
+//!    *AIChE J.* 43 (1997) 3253–3256, doi:10.1002/aic.690431213) — the same
+//!    [`NeckLaw`](super::NeckLaw) geometry that grows the neck, so a free
+//!    doublet approaches exactly as the neck law says. The neck law is itself
+//!    the quasi-static viscous result (Frenkel's balance of the surface energy
+//!    released against the viscous dissipation), so imposing its distance is
+//!    the overdamped limit of a viscous pair force such as MercuryDPM's
+//!    3πηa(R/d)v_n plus surface tension (T. Weinhart et al., "Fast, flexible
+//!    particle simulations — An introduction to MercuryDPM", *Comput. Phys.
+//!    Commun.* 249 (2020) 107129, doi:10.1016/j.cpc.2019.107129, whose sinter
+//!    laws likewise drive the contact overlap from the neck law).
+//! 2. *Other contacts: rigid, frictional, unilateral.* A pair without a neck
+//!    keeps `d ≥ d_min`, with d_min = R_i + R_j minus the overlap it had in the
+//!    initial bed (the bed was settled with it, so the bed at rest is an
+//!    equilibrium of the scheme). This is the rigid limit of the Hertz law
+//!    F = (4/3) E* √R* δ^{3/2} (e.g. S. Luding, "Cohesive, frictional powders:
+//!    contact models for tension", *Granular Matter* 10 (2008) 235–246,
+//!    doi:10.1007/s10035-008-0099-x): at the real modulus the Hertz overlap
+//!    under the weight of a 25 µm particle is about 3e-11 m
+//!    ([`hertz_overlap_under_weight_m`], computed with the pack's
+//!    [`HertzNormal`]), five orders below the micrometre displacements of
+//!    sintering.
+//!    Sliding is resisted by position-level Coulomb friction: the tangential
+//!    relative displacement of the step is cancelled up to μ times the normal
+//!    correction (M. Macklin, M. Müller, N. Chentanez & T.-Y. Kim, "Unified
+//!    particle physics for real-time applications", *ACM Trans. Graph.* 33(4)
+//!    (2014) 153, doi:10.1145/2601097.2601152, §6.1). The floor (z = 0, as in
+//!    `pack`) is such a contact of infinite mass.
+//! 3. *Gravity.* The surface-tension forces of the necks (~2πγx ≈ 1e-6 N)
+//!    exceed the weight of a particle (~6e-10 N) a thousandfold (Bond number
+//!    ρgR²/γ ≈ 2e-4), and the settled bed carries its weight through its
+//!    cohesive, frictional contacts. **Assumption:** a particle that keeps a
+//!    contact (a neck, a touching pair within the tolerance, or the floor) is
+//!    held by it; a particle without any falls at the Stokes speed in the gas,
+//!    v = 2ρgR²/(9μ_g) (G. G. Stokes, "On the effect of the internal friction of
+//!    fluids on the motion of pendulums", *Trans. Camb. Philos. Soc.* 9 (1851)
+//!    8–106), by at most `max_fall_over_radius` radii per step (so it cannot
+//!    pass through a partner between two steps), until it touches.
+//! 4. *Resolution.* The constraints are projected one after the other
+//!    (projected Gauss–Seidel: necks, then pairs, then the floor, each in a
+//!    fixed order; sweeps alternate forward and backward), a correction split
+//!    between the two particles in inverse proportion to their masses
+//!    (M. Müller, B. Heidelberger, M. Hennix & J. Ratcliff, "Position based
+//!    dynamics", *J. Vis. Commun. Image Represent.* 18 (2007) 109–118,
+//!    doi:10.1016/j.jvcir.2007.01.005), until no particle moves by more than
+//!    `tolerance_m` over a sweep or `max_sweeps` is reached (the residual and
+//!    the largest neck-distance error are reported). After the first sweep
+//!    only the constraints of particles that moved are visited. Everything is sequential and in a fixed order: the result does
+//!    not depend on the number of threads.
+//!
+//! **Errors of the scheme.** (a) The lag of the positions behind the necks,
+//! at most one mechanics interval (the targets are exact at each update);
+//! (b) the residual of the projection; (c) the rigid-contact limit (~3e-11 m).
+//! The `mechanics` section of `pbfsim validate` measures (a) and (b) against the
+//! same scheme at a 10× smaller interval and tighter tolerance, and the
+//! chain test checks the equilibrium against the neck law's distances.
+//!
+//! **Limit of the pairwise geometry.** A neck of half-angle θ cuts a cap of
+//! half-angle θ from each sphere; two necks of one particle whose directions
+//! make an angle α keep disjoint caps while θ ≤ α/2. The mechanics therefore
+//! applies each neck's approach at min(θ, θ_cap), θ_cap = half the smallest
+//! angle between two neck directions of either particle in the initial bed
+//! ([`Mechanics::angle_caps_rad`]): π/2 (no cap) for a doublet or a straight
+//! chain, π/6 for three mutually touching spheres. Beyond the cap a cluster
+//! is a coalescing melt that the pairwise law does not describe.
+//!
+//! **Assumptions.** The necks are pairwise (see [`super::bed`]); a pair that
+//! comes into contact during the run does not grow a neck (the contacts that
+//! sinter are those of the initial bed), and if both of its particles already
+//! sinter elsewhere it is not a contact constraint either (two melts that
+//! meet merge); the thermal network (conductances,
+//! gas gaps, exposed areas) stays that of the initial bed — the
+//! displacements are outputs, not fed back into the conduction.
+
+use super::bed::{BedContact, BedSintering};
+use super::neck::NeckLaw;
+use super::viscosity::ViscosityLaw;
+use crate::thermal::{StepHook, StepView};
+use crate::dem::contact::{HertzNormal, NormalLaw};
+use crate::geometry::{Bed, CellGrid, CellList, ContactPairs, PeriodicBox, Vec3};
+use crate::thermal::ThermalError;
+use std::collections::BTreeMap;
+
+/// Parameters of the mechanics (plain data; defaults in `Default`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MechanicsParams {
+    /// Gravitational acceleration [m/s²].
+    pub gravity_m_per_s2: f64,
+    /// Viscosity of the gas the particles fall through [Pa s].
+    pub gas_viscosity_pa_s: f64,
+    /// Solid density of the particles [kg/m³].
+    pub density_kg_per_m3: f64,
+    /// Coulomb friction coefficient of the contacts without a neck.
+    pub sliding_friction: f64,
+    /// Process time between two mechanics updates [s].
+    pub interval_s: f64,
+    /// Largest constraint correction of a converged sweep [m].
+    pub tolerance_m: f64,
+    /// Most projection sweeps per update.
+    pub max_sweeps: u32,
+    /// Gap cutoff of the candidate pair list over the largest radius.
+    pub pair_skin_over_radius: f64,
+    /// Largest fall of a particle without contact per update, over its radius.
+    pub max_fall_over_radius: f64,
+}
+
+impl Default for MechanicsParams {
+    fn default() -> Self {
+        Self {
+            gravity_m_per_s2: 9.81,
+            // N₂ near 170 °C (Sutherland's law gives ≈ 2.4e-5 Pa s); assumption.
+            gas_viscosity_pa_s: 2.4e-5,
+            density_kg_per_m3: 1010.0,
+            sliding_friction: 0.5,
+            interval_s: 1e-3,
+            tolerance_m: 1e-9,
+            max_sweeps: 200,
+            pair_skin_over_radius: 0.5,
+            max_fall_over_radius: 0.1,
+        }
+    }
+}
+
+/// Share of a constraint correction a particle takes: its weight over the
+/// sum of the two (the inverse mass of position-based dynamics).
+pub trait Mobility: Send + Sync {
+    fn weight(&self, radius_m: f64) -> f64;
+}
+
+/// Inverse mass at a uniform density, w = 1/R³ (the density cancels in the shares).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InverseMass;
+
+impl Mobility for InverseMass {
+    fn weight(&self, radius_m: f64) -> f64 {
+        1.0 / (radius_m * radius_m * radius_m)
+    }
+}
+
+/// Speed of a particle without contact under gravity.
+pub trait FreeFall: Send + Sync {
+    fn speed_m_per_s(&self, radius_m: f64, density_kg_per_m3: f64, gravity_m_per_s2: f64) -> f64;
+}
+
+/// Stokes' terminal speed v = 2ρgR²/(9μ_g) in a gas of viscosity μ_g (module doc).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StokesFall {
+    pub gas_viscosity_pa_s: f64,
+}
+
+impl FreeFall for StokesFall {
+    fn speed_m_per_s(&self, radius_m: f64, density_kg_per_m3: f64, gravity_m_per_s2: f64) -> f64 {
+        2.0 * density_kg_per_m3 * gravity_m_per_s2 * radius_m * radius_m / (9.0 * self.gas_viscosity_pa_s)
+    }
+}
+
+/// Position-level friction of a contact: the part of the tangential relative
+/// displacement `tangential_m` of a step that is cancelled, given the normal
+/// correction `normal_correction_m` (≥ 0) the contact applied.
+pub trait ContactFriction: Send + Sync {
+    fn cancelled(&self, normal_correction_m: f64, tangential_m: Vec3) -> Vec3;
+}
+
+/// Coulomb at position level (Macklin et al. 2014, §6.1): all of it while
+/// |u_t| ≤ μ δn (sticking), else μ δn along u_t (sliding).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PositionCoulomb {
+    pub sliding_friction: f64,
+}
+
+impl ContactFriction for PositionCoulomb {
+    fn cancelled(&self, normal_correction_m: f64, tangential_m: Vec3) -> Vec3 {
+        let budget = self.sliding_friction * normal_correction_m;
+        let u = tangential_m.norm();
+        if u <= budget { tangential_m } else if u > 0.0 { tangential_m * (budget / u) } else { Vec3::ZERO }
+    }
+}
+
+/// Hertz overlap [m] of two equal spheres of radius `radius_m` pressed by the
+/// weight of one of them, at Young's modulus `youngs_modulus_pa` and Poisson
+/// ratio `poisson_ratio`: δ with F_n(δ) = m g, found by bisection on the
+/// pack's [`HertzNormal`] (E* = E/(2(1−ν²)), R* = R/2).
+pub fn hertz_overlap_under_weight_m(radius_m: f64, density_kg_per_m3: f64, gravity_m_per_s2: f64, youngs_modulus_pa: f64, poisson_ratio: f64) -> f64 {
+    let weight = density_kg_per_m3 * (4.0 / 3.0) * std::f64::consts::PI * radius_m.powi(3) * gravity_m_per_s2;
+    let law = HertzNormal::new(youngs_modulus_pa / (2.0 * (1.0 - poisson_ratio * poisson_ratio)), 1.0);
+    let mass = density_kg_per_m3 * (4.0 / 3.0) * std::f64::consts::PI * radius_m.powi(3);
+    let (mut lo, mut hi) = (0.0, radius_m);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if law.response(mid, 0.5 * radius_m, 0.5 * mass).elastic_force_n >= weight {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// A neck contact of the mechanics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct NeckLink {
+    i: usize,
+    j: usize,
+    rest_m: f64,
+}
+
+/// A candidate pair without a neck: `d ≥ min_m`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PairLink {
+    i: usize,
+    j: usize,
+    min_m: f64,
+}
+
+/// Counters of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct MechanicsSummary {
+    pub steps: u64,
+    pub sweeps: u64,
+    /// Updates that stopped at `max_sweeps` above the tolerance.
+    pub unconverged_steps: u64,
+    /// Largest net move of a particle in the last sweep of any update [m].
+    pub largest_residual_m: f64,
+    /// Largest |d − d*| of a neck after any update [m].
+    pub largest_neck_error_m: f64,
+    pub pair_rebuilds: u64,
+}
+
+/// The positions of a bed moved by its necks (module doc). Particles are
+/// indexed like the thermal bed (ids ascending).
+pub struct Mechanics<M: Mobility = InverseMass, F: FreeFall = StokesFall, C: ContactFriction = PositionCoulomb> {
+    pub params: MechanicsParams,
+    pub mobility: M,
+    pub fall: F,
+    pub friction: C,
+    pub ids: Vec<u32>,
+    pub radii_m: Vec<f64>,
+    /// Centres of the initial bed [m].
+    pub reference_m: Vec<Vec3>,
+    /// Current centres [m], laterally unwrapped (reference + displacement).
+    pub position_m: Vec<Vec3>,
+    pub periodic: PeriodicBox,
+    pub summary: MechanicsSummary,
+    weight: Vec<f64>,
+    step_start: Vec<Vec3>,
+    floor_min_z: Vec<f64>,
+    necks: Vec<NeckLink>,
+    /// Largest neck angle the mechanics applies per neck (module doc) [rad].
+    angle_cap_rad: Vec<f64>,
+    /// Particles with a grown neck at the current update.
+    sintered: Vec<bool>,
+    pairs: Vec<PairLink>,
+    rest_overlap: BTreeMap<(u32, u32), f64>,
+    built_from: Vec<Vec3>,
+    pending_s: f64,
+}
+
+fn bed_error(message: String) -> ThermalError {
+    ThermalError::InvalidBed { message }
+}
+
+impl Mechanics<InverseMass, StokesFall, PositionCoulomb> {
+    /// The default laws for `params`.
+    pub fn with_params(params: MechanicsParams, ids: Vec<u32>, centres_m: Vec<Vec3>, radii_m: Vec<f64>, periodic: PeriodicBox, necks: &[BedContact]) -> Result<Self, ThermalError> {
+        let fall = StokesFall { gas_viscosity_pa_s: params.gas_viscosity_pa_s };
+        let friction = PositionCoulomb { sliding_friction: params.sliding_friction };
+        Self::new(params, InverseMass, fall, friction, ids, centres_m, radii_m, periodic, necks)
+    }
+}
+
+impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
+    /// The mechanics of a bed (ids ascending, centres in the box) whose neck
+    /// contacts are `necks` (indices into the bed).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        params: MechanicsParams,
+        mobility: M,
+        fall: F,
+        friction: C,
+        ids: Vec<u32>,
+        centres_m: Vec<Vec3>,
+        radii_m: Vec<f64>,
+        periodic: PeriodicBox,
+        necks: &[BedContact],
+    ) -> Result<Self, ThermalError> {
+        if ids.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bed_error("mechanics: particle ids are not strictly ascending".into()));
+        }
+        let n = ids.len();
+        let weight = radii_m.iter().map(|&r| mobility.weight(r)).collect();
+        let floor_min_z = centres_m.iter().zip(&radii_m).map(|(c, &r)| c.z.min(r)).collect();
+        let neck_links: Vec<NeckLink> = necks
+            .iter()
+            .map(|c| NeckLink { i: c.i, j: c.j, rest_m: periodic.separation(centres_m[c.j], centres_m[c.i]).norm() })
+            .collect();
+        // Half the smallest angle between two neck directions of a particle.
+        let mut dirs: Vec<Vec<Vec3>> = vec![Vec::new(); n];
+        for l in &neck_links {
+            let u = periodic.separation(centres_m[l.j], centres_m[l.i]).normalized();
+            dirs[l.i].push(u);
+            dirs[l.j].push(-u);
+        }
+        let half_min_angle: Vec<f64> = dirs
+            .iter()
+            .map(|d| {
+                let mut a = std::f64::consts::PI;
+                for p in 0..d.len() {
+                    for q in p + 1..d.len() {
+                        a = a.min(libm::acos(d[p].dot(d[q]).clamp(-1.0, 1.0)));
+                    }
+                }
+                0.5 * a
+            })
+            .collect();
+        let angle_cap_rad = neck_links.iter().map(|l| half_min_angle[l.i].min(half_min_angle[l.j])).collect();
+        let mut m = Self {
+            params,
+            mobility,
+            fall,
+            friction,
+            ids,
+            radii_m,
+            reference_m: centres_m.clone(),
+            position_m: centres_m.clone(),
+            periodic,
+            summary: MechanicsSummary::default(),
+            weight,
+            step_start: vec![Vec3::ZERO; n],
+            floor_min_z,
+            necks: neck_links,
+            angle_cap_rad,
+            sintered: vec![false; n],
+            pairs: Vec::new(),
+            rest_overlap: BTreeMap::new(),
+            built_from: centres_m,
+            pending_s: 0.0,
+        };
+        m.build_pairs(true)?;
+        m.summary.pair_rebuilds = 0;
+        Ok(m)
+    }
+
+    fn slot(&self, id: u32) -> Option<usize> {
+        self.ids.binary_search(&id).ok()
+    }
+
+    /// The candidate pairs (gap ≤ skin) of the current positions; on the
+    /// first build, the initial overlaps are recorded as rest overlaps.
+    fn build_pairs(&mut self, first: bool) -> Result<(), ThermalError> {
+        let wrapped: Vec<Vec3> = self.position_m.iter().map(|&p| self.periodic.wrap(p)).collect();
+        let bed = Bed::new(self.ids.clone(), wrapped, self.radii_m.clone(), self.periodic).map_err(|e| bed_error(format!("mechanics: {e}")))?;
+        let skin = self.params.pair_skin_over_radius * bed.max_radius_m();
+        let list = ContactPairs::build(&bed, skin).map_err(|e| bed_error(format!("mechanics pair list: {e}")))?;
+        let neck_keys: std::collections::BTreeSet<(usize, usize)> = self.necks.iter().map(|n| (n.i.min(n.j), n.i.max(n.j))).collect();
+        let mut pairs = Vec::with_capacity(list.len());
+        for p in &list.pairs {
+            let (Some(i), Some(j)) = (self.slot(p.id_a), self.slot(p.id_b)) else { continue };
+            if neck_keys.contains(&(i.min(j), i.max(j))) {
+                continue;
+            }
+            if first && p.gap_m < 0.0 {
+                self.rest_overlap.insert((p.id_a, p.id_b), -p.gap_m);
+            }
+            let rest = self.rest_overlap.get(&(p.id_a, p.id_b)).copied().unwrap_or(0.0);
+            pairs.push(PairLink { i, j, min_m: self.radii_m[i] + self.radii_m[j] - rest });
+        }
+        self.pairs = pairs;
+        self.built_from.copy_from_slice(&self.position_m);
+        self.summary.pair_rebuilds += 1;
+        Ok(())
+    }
+
+    /// Adds a thermal step of `dt_s`; returns the process time of an update
+    /// that is due (the pending time reached the interval, or `force`: an
+    /// output frame follows), which the caller then runs with [`Mechanics::step`].
+    pub fn due(&mut self, dt_s: f64, force: bool) -> Option<f64> {
+        self.pending_s += dt_s;
+        (force || self.pending_s >= self.params.interval_s * (1.0 - 1e-12)).then(|| std::mem::take(&mut self.pending_s))
+    }
+
+    /// Number of neck contacts (the length of the approaches [`Mechanics::step`] takes).
+    pub fn neck_count(&self) -> usize {
+        self.necks.len()
+    }
+
+    /// The largest neck angle the mechanics applies to each neck contact:
+    /// half the smallest angle, in the initial bed, between two neck
+    /// directions of either particle (π/2 for a doublet or a straight chain).
+    /// Up to it the caps that the necks cut from a sphere do not intersect,
+    /// so the pairwise doublet geometry holds; beyond it the neck keeps
+    /// growing (conduction) but the centres approach no further.
+    pub fn angle_caps_rad(&self) -> &[f64] {
+        &self.angle_cap_rad
+    }
+
+    /// Is particle `i` held (a neck, a touching pair, or the floor) at the current positions?
+    fn supported(&self, approach_m: &[Option<f64>]) -> Vec<bool> {
+        let tol = self.params.tolerance_m;
+        let mut held: Vec<bool> = (0..self.ids.len()).map(|i| self.position_m[i].z <= self.floor_min_z[i] + tol).collect();
+        for (k, n) in self.necks.iter().enumerate() {
+            let d = self.periodic.separation(self.position_m[n.j], self.position_m[n.i]).norm();
+            if approach_m[k].is_some() || d <= n.rest_m + tol {
+                held[n.i] = true;
+                held[n.j] = true;
+            }
+        }
+        for p in &self.pairs {
+            let d = self.periodic.separation(self.position_m[p.j], self.position_m[p.i]).norm();
+            if d <= p.min_m + tol {
+                held[p.i] = true;
+                held[p.j] = true;
+            }
+        }
+        held
+    }
+
+    /// Projects `d_ij` to `target` (bilateral) or to at least `target`
+    /// (unilateral, with friction); returns |correction|.
+    fn project(&mut self, i: usize, j: usize, target: f64, bilateral: bool, time_s: f64) -> Result<f64, ThermalError> {
+        let sep = self.periodic.separation(self.position_m[j], self.position_m[i]);
+        let d = sep.norm();
+        if !bilateral && d >= target {
+            return Ok(0.0);
+        }
+        if d == target {
+            // Includes two centres that coincide at full coalescence (d* = 0).
+            return Ok(0.0);
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(ThermalError::BlowUp {
+                particle_id: Some(self.ids[i]),
+                time_s,
+                cause: format!("mechanics: centre distance {d} m to particle {} (coincident or non-finite centres)", self.ids[j]),
+            });
+        }
+        let n = sep / d;
+        let c = d - target;
+        let (wi, wj) = (self.weight[i], self.weight[j]);
+        let (si, sj) = (wi / (wi + wj), wj / (wi + wj));
+        self.position_m[i] += n * (si * c);
+        self.position_m[j] -= n * (sj * c);
+        if !bilateral {
+            let u = (self.position_m[i] - self.step_start[i]) - (self.position_m[j] - self.step_start[j]);
+            let ut = u - n * u.dot(n);
+            let cancel = self.friction.cancelled(-c, ut);
+            self.position_m[i] -= cancel * si;
+            self.position_m[j] += cancel * sj;
+        }
+        Ok(c.abs())
+    }
+
+    fn project_floor(&mut self, i: usize) -> f64 {
+        let c = self.floor_min_z[i] - self.position_m[i].z;
+        if c <= 0.0 {
+            return 0.0;
+        }
+        self.position_m[i].z += c;
+        let mut u = self.position_m[i] - self.step_start[i];
+        u.z = 0.0;
+        let cancel = self.friction.cancelled(c, u);
+        self.position_m[i] -= cancel;
+        c
+    }
+
+    /// The mechanics over `dt_s` of process time ending at `time_s`: one
+    /// update, or `⌈dt_s/interval_s⌉` equal ones when a thermal step is longer
+    /// than the interval (the necks' approaches are those at `time_s`).
+    pub fn step(&mut self, time_s: f64, dt_s: f64, approach_m: &[Option<f64>]) -> Result<(), ThermalError> {
+        let parts = (dt_s / self.params.interval_s).ceil().clamp(1.0, 1e6) as u64;
+        let h = dt_s / parts as f64;
+        for k in 0..parts {
+            self.update(time_s - (parts - 1 - k) as f64 * h, h, approach_m)?;
+        }
+        Ok(())
+    }
+
+    /// One mechanics update ending at `time_s` after `dt_s` of process time.
+    fn update(&mut self, time_s: f64, dt_s: f64, approach_m: &[Option<f64>]) -> Result<(), ThermalError> {
+        if approach_m.len() != self.necks.len() {
+            return Err(bed_error(format!("mechanics: {} neck approaches for {} necks", approach_m.len(), self.necks.len())));
+        }
+        self.step_start.copy_from_slice(&self.position_m);
+        let p = &self.params;
+        let g = p.gravity_m_per_s2;
+        if g > 0.0 {
+            let held = self.supported(approach_m);
+            for i in 0..self.ids.len() {
+                if !held[i] {
+                    let r = self.radii_m[i];
+                    let v = self.fall.speed_m_per_s(r, p.density_kg_per_m3, g);
+                    self.position_m[i].z -= (v * dt_s).min(p.max_fall_over_radius * r);
+                }
+            }
+        }
+        // The constraints of this update: necks (bilateral once grown), then pairs.
+        let mut cons: Vec<(usize, usize, f64, bool)> = Vec::with_capacity(self.necks.len() + self.pairs.len());
+        for (k, l) in self.necks.iter().enumerate() {
+            cons.push(match approach_m[k] {
+                // Full coalescence brings the centres together (d* ≥ 0).
+                Some(a) => (l.i, l.j, (l.rest_m - a).max(0.0), true),
+                None => (l.i, l.j, l.rest_m, false),
+            });
+        }
+        for (k, l) in self.necks.iter().enumerate() {
+            if approach_m[k].is_some() {
+                self.sintered[l.i] = true;
+                self.sintered[l.j] = true;
+            }
+        }
+        // Two sintering (molten) particles that meet without a neck of the
+        // initial bed merge: no contact constraint between them (assumption).
+        cons.extend(self.pairs.iter().filter(|l| !(self.sintered[l.i] && self.sintered[l.j])).map(|l| (l.i, l.j, l.min_m, false)));
+        // Constraints of each particle (CSR), for the active sets of the sweeps.
+        let n = self.ids.len();
+        let mut start = vec![0usize; n + 1];
+        for &(i, j, _, _) in &cons {
+            start[i + 1] += 1;
+            start[j + 1] += 1;
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut of = vec![0usize; start[n]];
+        for (k, &(i, j, _, _)) in cons.iter().enumerate() {
+            of[fill[i]] = k;
+            fill[i] += 1;
+            of[fill[j]] = k;
+            fill[j] += 1;
+        }
+        // Sweep 1 visits every constraint; each later sweep only those of the
+        // particles that the sweep before moved by more than the tolerance
+        // (net over the sweep), in ascending constraint order, alternately
+        // forward and backward. The net move of a sweep, not its single
+        // corrections, decides convergence: pairwise necks of a closed ring
+        // need not be compatible, and Gauss–Seidel then converges to the
+        // fixed point of its sweep, where the corrections cancel.
+        let tol = self.params.tolerance_m;
+        let mut active: Vec<usize> = (0..cons.len()).collect();
+        let mut floors: Vec<usize> = (0..n).collect();
+        let mut stamp = vec![u32::MAX; n];
+        let mut before = vec![Vec3::ZERO; n];
+        let mut touched: Vec<usize> = Vec::new();
+        let mut residual = 0.0;
+        let max_sweeps = self.params.max_sweeps.max(1);
+        let mut sweeps = 0;
+        for sweep in 0..max_sweeps {
+            let forward = sweep % 2 == 0;
+            touched.clear();
+            let m = active.len();
+            for q in 0..m {
+                let k = active[if forward { q } else { m - 1 - q }];
+                let (i, j, target, bilateral) = cons[k];
+                for p in [i, j] {
+                    if stamp[p] != sweep {
+                        stamp[p] = sweep;
+                        before[p] = self.position_m[p];
+                        touched.push(p);
+                    }
+                }
+                self.project(i, j, target, bilateral, time_s)?;
+            }
+            for &i in &floors {
+                if stamp[i] != sweep {
+                    stamp[i] = sweep;
+                    before[i] = self.position_m[i];
+                    touched.push(i);
+                }
+                self.project_floor(i);
+            }
+            sweeps += 1;
+            let mut worst: f64 = 0.0;
+            touched.sort_unstable();
+            active.clear();
+            floors.clear();
+            for &p in &touched {
+                let moved = (self.position_m[p] - before[p]).norm();
+                worst = worst.max(moved);
+                if moved > tol {
+                    active.extend_from_slice(&of[start[p]..start[p + 1]]);
+                    floors.push(p);
+                }
+            }
+            residual = worst;
+            if worst <= tol {
+                break;
+            }
+            active.sort_unstable();
+            active.dedup();
+        }
+        self.summary.steps += 1;
+        self.summary.sweeps += sweeps as u64;
+        if residual > self.params.tolerance_m {
+            self.summary.unconverged_steps += 1;
+        }
+        self.summary.largest_residual_m = self.summary.largest_residual_m.max(residual);
+        for (k, l) in self.necks.iter().enumerate() {
+            if let Some(a) = approach_m[k] {
+                let d = self.periodic.separation(self.position_m[l.j], self.position_m[l.i]).norm();
+                self.summary.largest_neck_error_m = self.summary.largest_neck_error_m.max((d - (l.rest_m - a).max(0.0)).abs());
+            }
+        }
+        if let Some(i) = self.position_m.iter().position(|x| !x.is_finite()) {
+            return Err(ThermalError::BlowUp {
+                particle_id: Some(self.ids[i]),
+                time_s,
+                cause: format!("mechanics: position {:?} m is not finite after an update of {dt_s} s", self.position_m[i].to_array()),
+            });
+        }
+        let moved = self.position_m.iter().zip(&self.built_from).map(|(a, b)| (*a - *b).norm()).fold(0.0, f64::max);
+        let skin = self.params.pair_skin_over_radius * self.radii_m.iter().copied().fold(0.0, f64::max);
+        if moved > 0.5 * skin {
+            self.build_pairs(false)?;
+        }
+        Ok(())
+    }
+
+    /// Displacement of every particle from the initial bed [m].
+    pub fn displacement_m(&self) -> Vec<f64> {
+        self.position_m.iter().zip(&self.reference_m).map(|(a, b)| (*a - *b).norm()).collect()
+    }
+
+    /// The slot of a particle id.
+    pub fn index_of(&self, id: u32) -> Option<usize> {
+        self.slot(id)
+    }
+}
+
+/// Solid fraction of a region of a bed: the volume of its spheres over the
+/// volume of their cells, Σ_{i∈H} (4/3)πR_i³ / Σ_{i∈H} V_i. The cell V_i of
+/// particle i is the set of points nearer to its surface than to any other
+/// particle's surface of the whole bed (distance |p − x_k| − R_k: the
+/// additively weighted Voronoi cell, the ordinary one for equal radii),
+/// clipped to |p − x_i| ≤ 2R_i (which closes the cells at the free surface)
+/// and to z ≥ 0 (the floor). V_i is measured by counting the centres of
+/// cubic voxels of edge `voxel_m`, on a grid fixed in space, inside the
+/// bounding box of the region grown by 2 R_max. `in_region[i]` selects H;
+/// NaN for an empty region.
+pub fn region_solid_fraction(centres_m: &[Vec3], radii_m: &[f64], periodic: PeriodicBox, in_region: &[bool], voxel_m: f64) -> f64 {
+    let members: Vec<usize> = (0..centres_m.len()).filter(|&i| in_region[i]).collect();
+    let Some(&first) = members.first() else { return f64::NAN };
+    let r_max = radii_m.iter().copied().fold(0.0, f64::max);
+    let wrapped: Vec<Vec3> = centres_m.iter().map(|&c| periodic.wrap(c)).collect();
+    let z_lo = wrapped.iter().map(|c| c.z).fold(f64::INFINITY, f64::min);
+    let z_hi = wrapped.iter().map(|c| c.z).fold(f64::NEG_INFINITY, f64::max);
+    let reach = 3.0 * r_max;
+    let grid = CellGrid::new(periodic, z_lo, z_hi, reach);
+    let cells = CellList::build(&grid, &wrapped);
+    // The region unwrapped around its first member.
+    let origin = wrapped[first];
+    let (mut lo, mut hi) = (Vec3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY), Vec3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY));
+    for &i in &members {
+        let c = origin + periodic.separation(wrapped[i], origin);
+        let m = 2.0 * radii_m[i];
+        lo = Vec3::new(lo.x.min(c.x - m), lo.y.min(c.y - m), lo.z.min(c.z - m));
+        hi = Vec3::new(hi.x.max(c.x + m), hi.y.max(c.y + m), hi.z.max(c.z + m));
+    }
+    lo.z = lo.z.max(0.0);
+    let count = |a: f64, b: f64| (((b - a) / voxel_m).ceil() as usize).max(1);
+    let (nx, ny, nz) = (count(lo.x, hi.x), count(lo.y, hi.y), count(lo.z, hi.z));
+    // Voxel counts per region member, accumulated in a fixed (x, y, z) order.
+    let mut voxels = 0u64;
+    for iz in 0..nz {
+        let z = lo.z + (iz as f64 + 0.5) * voxel_m;
+        if z < 0.0 {
+            continue;
+        }
+        for iy in 0..ny {
+            let y = lo.y + (iy as f64 + 0.5) * voxel_m;
+            for ix in 0..nx {
+                let p = Vec3::new(lo.x + (ix as f64 + 0.5) * voxel_m, y, z);
+                let pw = periodic.wrap(p);
+                let mut best = (f64::INFINITY, usize::MAX, f64::INFINITY);
+                grid.for_each_neighbour(grid.coords(pw), |cell| {
+                    for &k in cells.cell(cell) {
+                        let k = k as usize;
+                        let d = periodic.separation(wrapped[k], pw).norm();
+                        let s = d - radii_m[k];
+                        if s < best.0 || (s == best.0 && k < best.1) {
+                            best = (s, k, d);
+                        }
+                    }
+                });
+                if best.1 != usize::MAX && in_region[best.1] && best.2 <= 2.0 * radii_m[best.1] {
+                    voxels += 1;
+                }
+            }
+        }
+    }
+    let solid: f64 = members.iter().map(|&i| (4.0 / 3.0) * std::f64::consts::PI * radii_m[i].powi(3)).sum();
+    solid / (voxels as f64 * voxel_m * voxel_m * voxel_m)
+}
+
+/// The `sintering` effect with optional `mechanics`: the necks advance after
+/// every thermal step, then (when an update is due) the positions follow them.
+pub struct SinteringMechanics<L: NeckLaw, V: ViscosityLaw> {
+    pub sintering: BedSintering<L, V>,
+    pub mechanics: Option<Mechanics>,
+    /// Centres at every output frame (only with mechanics): (frame, time, centres).
+    pub frames: Vec<(u32, f64, Vec<Vec3>)>,
+}
+
+impl<L: NeckLaw, V: ViscosityLaw> SinteringMechanics<L, V> {
+    pub fn new(sintering: BedSintering<L, V>, mechanics: Option<Mechanics>) -> Self {
+        Self { sintering, mechanics, frames: Vec::new() }
+    }
+
+    /// The centre approach of every neck contact at its angle, capped at
+    /// `caps_rad` ([`Mechanics::angle_caps_rad`]) (`None`: θ = 0).
+    pub fn approaches_m(sintering: &BedSintering<L, V>, caps_rad: &[f64]) -> Vec<Option<f64>> {
+        sintering
+            .contacts
+            .iter()
+            .zip(caps_rad)
+            .map(|(c, &cap)| {
+                sintering.necks.get(c.id_i, c.id_j).filter(|n| n.theta_rad > 0.0).map(|n| {
+                    let capped = super::NeckState { theta_rad: n.theta_rad.min(cap) };
+                    sintering.sinterer.geometry(&capped, c.radius_i_m, c.radius_j_m, 0.0).centre_approach_m
+                })
+            })
+            .collect()
+    }
+}
+
+impl<L: NeckLaw, V: ViscosityLaw> StepHook for SinteringMechanics<L, V> {
+    fn after_step(&mut self, step: &StepView<'_>, contact_radius_m: &mut [f64]) -> Result<(), ThermalError> {
+        self.sintering.after_step(step, contact_radius_m)?;
+        if let Some(m) = self.mechanics.as_mut() {
+            if let Some(dt) = m.due(step.dt_s, step.output_follows) {
+                let approach = Self::approaches_m(&self.sintering, m.angle_caps_rad());
+                m.step(step.time_s + step.dt_s, dt, &approach)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn on_frame(&mut self, frame_index: u32, time_s: f64) {
+        self.sintering.on_frame(frame_index, time_s);
+        if let Some(m) = &self.mechanics {
+            self.frames.push((frame_index, time_s, m.position_m.clone()));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn contact(i: usize, j: usize) -> BedContact {
+        BedContact { link: 0, i, j, id_i: i as u32, id_j: j as u32, radius_i_m: 25e-6, radius_j_m: 25e-6, bed_contact_radius_m: 0.0 }
+    }
+
+    fn mech(centres: &[[f64; 3]], necks: &[BedContact], params: MechanicsParams) -> Mechanics {
+        let n = centres.len();
+        Mechanics::with_params(
+            params,
+            (0..n as u32).collect(),
+            centres.iter().map(|&c| Vec3::from_array(c)).collect(),
+            vec![25e-6; n],
+            PeriodicBox::new(1e-3, 1e-3),
+            necks,
+        )
+        .unwrap()
+    }
+
+    /// Validation of the rigid-contact limit against the closed-form Hertz
+    /// overlap δ = (3F/(4E*√R*))^{2/3}: at the real PA12 modulus (1.7 GPa,
+    /// ν = 0.34) the weight of a 25 µm particle presses a contact by a few
+    /// hundredths of a nanometre.
+    #[test]
+    fn hertz_overlap_under_weight_is_below_a_tenth_of_a_nanometre() {
+        let (r, rho, g, e, nu) = (25e-6, 1010.0, 9.81, 1.7e9, 0.34);
+        let d = hertz_overlap_under_weight_m(r, rho, g, e, nu);
+        let f = rho * (4.0 / 3.0) * std::f64::consts::PI * r.powi(3) * g;
+        let e_star = e / (2.0 * (1.0 - nu * nu));
+        let closed = (3.0 * f / (4.0 * e_star * (0.5 * r).sqrt())).powf(2.0 / 3.0);
+        assert!((d - closed).abs() < 1e-9 * closed, "{d} vs {closed}");
+        assert!(d > 1e-11 && d < 1e-10, "{d}");
+    }
+
+    /// Validation: Stokes' terminal speed of a 25 µm PA12 sphere in N₂,
+    /// 2ρgR²/(9μ) = 2·1010·9.81·(25e-6)²/(9·2.4e-5) ≈ 0.0573 m/s (by hand).
+    #[test]
+    fn stokes_speed_by_hand() {
+        let v = StokesFall { gas_viscosity_pa_s: 2.4e-5 }.speed_m_per_s(25e-6, 1010.0, 9.81);
+        assert!((v - 0.057_340).abs() < 1e-5, "{v}");
+    }
+
+    #[test]
+    fn position_coulomb_sticks_then_slides() {
+        let f = PositionCoulomb { sliding_friction: 0.5 };
+        let u = Vec3::new(1e-9, 0.0, 0.0);
+        assert_eq!(f.cancelled(4e-9, u), u);
+        let c = f.cancelled(1e-9, u);
+        assert!((c.x - 0.5e-9).abs() < 1e-24 && c.y == 0.0);
+        assert_eq!(f.cancelled(0.0, Vec3::ZERO), Vec3::ZERO);
+    }
+
+    /// A doublet held at the neck's target moves symmetrically and lands on
+    /// d₀ − Δ exactly (to round-off), its centre of mass fixed.
+    #[test]
+    fn doublet_reaches_its_target_and_keeps_its_centre_of_mass() {
+        let p = MechanicsParams { gravity_m_per_s2: 0.0, ..MechanicsParams::default() };
+        let mut m = mech(&[[4e-4, 5e-4, 1e-4], [4.5e-4, 5e-4, 1e-4]], &[contact(0, 1)], p);
+        m.step(0.1, 0.1, &[Some(3e-6)]).unwrap();
+        let d = (m.position_m[1] - m.position_m[0]).norm();
+        assert!((d - (5e-5 - 3e-6)).abs() < 1e-15, "{d}");
+        let com = (m.position_m[0] + m.position_m[1]) * 0.5;
+        assert!((com.x - 4.25e-4).abs() < 1e-18 && com.y == 5e-4 && com.z == 1e-4);
+        assert_eq!(m.summary.unconverged_steps, 0);
+    }
+
+    /// Without contacts a particle falls by the capped Stokes drift until it
+    /// rests on the floor at z = R.
+    #[test]
+    fn a_free_particle_falls_to_the_floor_and_stops() {
+        let mut m = mech(&[[5e-4, 5e-4, 2e-4]], &[], MechanicsParams::default());
+        let mut steps = 0;
+        while m.position_m[0].z > 25e-6 && steps < 1000 {
+            m.step(steps as f64 * 1e-3, 1e-3, &[]).unwrap();
+            steps += 1;
+        }
+        assert_eq!(m.position_m[0].z, 25e-6);
+        // 175 µm at 2.5 µm (0.1 R) per update: 70 updates.
+        assert_eq!(steps, 70);
+        let z = m.position_m[0].z;
+        m.step(1.0, 1e-3, &[]).unwrap();
+        assert_eq!(m.position_m[0].z, z);
+    }
+
+    /// A NaN position stops the update naming the particle, the time and the cause.
+    #[test]
+    fn a_non_finite_position_is_a_blow_up_naming_particle_and_time() {
+        let p = MechanicsParams { gravity_m_per_s2: 0.0, ..MechanicsParams::default() };
+        let mut m = mech(&[[4e-4, 5e-4, 1e-4], [4.5e-4, 5e-4, 1e-4]], &[contact(0, 1)], p);
+        m.position_m[1].x = f64::NAN;
+        let e = m.step(0.25, 1e-3, &[Some(1e-6)]).unwrap_err().to_string();
+        assert!(e.contains("0.25") && e.contains("particle 0") && e.contains("mechanics"), "{e}");
+    }
+
+    /// Solid fraction of a simple cubic lattice of touching spheres: the
+    /// cells of the interior are cubes of edge 2R, so φ → π/6 for the inner
+    /// particles (validation against the closed form; the surface cells are
+    /// clipped at 2R and so larger, which the inner region avoids).
+    #[test]
+    fn simple_cubic_solid_fraction_is_pi_over_six() {
+        let r = 25e-6;
+        let n = 7;
+        let mut c = Vec::new();
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    c.push(Vec3::new(1e-4 + 2.0 * r * i as f64, 1e-4 + 2.0 * r * j as f64, r + 2.0 * r * k as f64));
+                }
+            }
+        }
+        let inner: Vec<bool> = (0..c.len()).map(|q| {
+            let (i, j, k) = (q % n, (q / n) % n, q / (n * n));
+            (2..5).contains(&i) && (2..5).contains(&j) && (2..5).contains(&k)
+        }).collect();
+        let phi = region_solid_fraction(&c, &vec![r; c.len()], PeriodicBox::new(2e-3, 2e-3), &inner, r / 5.0);
+        assert!((phi - std::f64::consts::PI / 6.0).abs() < 0.01, "{phi}");
+    }
+}
