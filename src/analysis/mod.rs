@@ -18,6 +18,7 @@ mod study_pack;
 mod study_pack_oos;
 mod study_penetration;
 mod study_sphere;
+mod study_mechanics;
 mod study_sinter;
 pub mod svg;
 pub mod track;

@@ -489,3 +489,37 @@ fn track_profile(peaks: &LazyFrame, parts: &LazyFrame, line: &ScanLine, p: &Trac
     }
     Ok(rows)
 }
+
+/// The densification of a heat run with `mechanics` (its `densification`
+/// artifact): the solid fraction of the heated region at the first and the
+/// last frame, and the mean and largest displacement at the last frame.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct DensificationSummary {
+    pub heated_particles: u32,
+    pub solid_fraction_initial: f64,
+    pub solid_fraction_final: f64,
+    pub mean_displacement_final_m: f64,
+    /// Largest displacement of a heated particle over all frames [m].
+    pub max_displacement_m: f64,
+    pub time_final_s: f64,
+}
+
+/// [`DensificationSummary`] of `densification` Parquet bytes (a polars scan,
+/// sorted by frame); `None` for an artifact without rows.
+pub fn densification(bytes: &[u8]) -> Result<Option<DensificationSummary>, TrackError> {
+    let df = scan(bytes)?.sort(["frame_index"], SortMultipleOptions::default()).collect()?;
+    if df.height() == 0 {
+        return Ok(None);
+    }
+    let (phi, mean, max, t) = (f64s(&df, "solid_fraction")?, f64s(&df, "mean_displacement_m")?, f64s(&df, "max_displacement_m")?, f64s(&df, "time_s")?);
+    let heated = df.column("heated_particles")?.u32()?.get(0).unwrap_or(0);
+    let last = df.height() - 1;
+    Ok(Some(DensificationSummary {
+        heated_particles: heated,
+        solid_fraction_initial: phi[0],
+        solid_fraction_final: phi[last],
+        mean_displacement_final_m: mean[last],
+        max_displacement_m: max.iter().copied().fold(0.0, f64::max),
+        time_final_s: t[last],
+    }))
+}

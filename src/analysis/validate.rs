@@ -316,6 +316,7 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_penetration::Penetration>,
     run_section::<super::study_convergence::Convergence>,
     run_section::<super::study_sinter::Sinter>,
+    run_section::<super::study_mechanics::MechanicsError>,
     run_section::<super::study_heat_bed::BedConductivity>,
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,

@@ -185,6 +185,8 @@ pub fn run_scene(scene: &Scene, store: &Store, mode: Mode, progress: &Progress) 
                     inputs.insert(slot.name.to_string(), h.clone());
                 }
                 Some(None) => upstream_unknown = true,
+                // An optional slot its producer omitted: not an input, not in the key.
+                None if slot.optional => {}
                 None => {
                     return Err(StageError::MissingInput { stage: stage.name().into(), slot: slot.name.into() }.into());
                 }
@@ -273,7 +275,7 @@ pub fn run_scene(scene: &Scene, store: &Store, mode: Mode, progress: &Progress) 
         // Load and verify inputs.
         let mut batches: BTreeMap<&'static str, RecordBatch> = BTreeMap::new();
         for slot in stage.inputs() {
-            let hash = &inputs[slot.name];
+            let Some(hash) = inputs.get(slot.name) else { continue };
             let bytes = store.get_object(hash)?;
             batches.insert(slot.name, parquet_io::decode(bytes.into())?);
         }

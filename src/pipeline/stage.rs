@@ -112,6 +112,11 @@ impl<'a> StageIo<'a> {
             .ok_or_else(|| StageError::MissingInput { stage: self.stage.to_string(), slot: slot.name.to_string() })
     }
 
+    /// Whether an (optional) input slot was produced upstream.
+    pub fn has_input(&self, slot: &Slot) -> bool {
+        self.inputs.contains_key(slot.name)
+    }
+
     /// The verified artifact of an input slot as Parquet bytes, for readers
     /// that scan Parquet themselves (the `analyze` stage's polars queries).
     /// The bytes are the pinned encoding of [`StageIo::input`]

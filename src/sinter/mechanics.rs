@@ -648,16 +648,17 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
     }
 }
 
-/// Solid fraction of a region of a bed: the volume of its spheres over the
-/// volume of their cells, Σ_{i∈H} (4/3)πR_i³ / Σ_{i∈H} V_i. The cell V_i of
-/// particle i is the set of points nearer to its surface than to any other
-/// particle's surface of the whole bed (distance |p − x_k| − R_k: the
-/// additively weighted Voronoi cell, the ordinary one for equal radii),
-/// clipped to |p − x_i| ≤ 2R_i (which closes the cells at the free surface)
-/// and to z ≥ 0 (the floor). V_i is measured by counting the centres of
-/// cubic voxels of edge `voxel_m`, on a grid fixed in space, inside the
-/// bounding box of the region grown by 2 R_max. `in_region[i]` selects H;
-/// NaN for an empty region.
+/// Solid fraction of a region H of a bed: the volume of its spheres over
+/// the volume of its envelope, Σ_{i∈H} (4/3)πR_i³ / V_env, where the envelope
+/// is the set of points within 2R_i of the centre of some particle i of H
+/// (the union of the spheres grown to twice their radius, which closes the
+/// pores between touching particles), cut at the floor z = 0. V_env is
+/// measured by counting the centres of cubic voxels of edge `voxel_m`, on a
+/// grid fixed in space, inside the bounding box of the envelope. As the
+/// region's centres draw together the envelope shrinks and the fraction
+/// rises; its absolute value counts the envelope's outer shell (thickness
+/// ~R), so it is below the bulk solid fraction of the powder. `in_region[i]`
+/// selects H; NaN for an empty region.
 pub fn region_solid_fraction(centres_m: &[Vec3], radii_m: &[f64], periodic: PeriodicBox, in_region: &[bool], voxel_m: f64) -> f64 {
     let members: Vec<usize> = (0..centres_m.len()).filter(|&i| in_region[i]).collect();
     let Some(&first) = members.first() else { return f64::NAN };
@@ -680,7 +681,6 @@ pub fn region_solid_fraction(centres_m: &[Vec3], radii_m: &[f64], periodic: Peri
     lo.z = lo.z.max(0.0);
     let count = |a: f64, b: f64| (((b - a) / voxel_m).ceil() as usize).max(1);
     let (nx, ny, nz) = (count(lo.x, hi.x), count(lo.y, hi.y), count(lo.z, hi.z));
-    // Voxel counts per region member, accumulated in a fixed (x, y, z) order.
     let mut voxels = 0u64;
     for iz in 0..nz {
         let z = lo.z + (iz as f64 + 0.5) * voxel_m;
@@ -692,18 +692,16 @@ pub fn region_solid_fraction(centres_m: &[Vec3], radii_m: &[f64], periodic: Peri
             for ix in 0..nx {
                 let p = Vec3::new(lo.x + (ix as f64 + 0.5) * voxel_m, y, z);
                 let pw = periodic.wrap(p);
-                let mut best = (f64::INFINITY, usize::MAX, f64::INFINITY);
+                let mut inside = false;
                 grid.for_each_neighbour(grid.coords(pw), |cell| {
                     for &k in cells.cell(cell) {
                         let k = k as usize;
-                        let d = periodic.separation(wrapped[k], pw).norm();
-                        let s = d - radii_m[k];
-                        if s < best.0 || (s == best.0 && k < best.1) {
-                            best = (s, k, d);
+                        if !inside && in_region[k] && periodic.separation(wrapped[k], pw).norm() <= 2.0 * radii_m[k] {
+                            inside = true;
                         }
                     }
                 });
-                if best.1 != usize::MAX && in_region[best.1] && best.2 <= 2.0 * radii_m[best.1] {
+                if inside {
                     voxels += 1;
                 }
             }
@@ -860,27 +858,27 @@ mod tests {
         assert!(e.contains("0.25") && e.contains("particle 0") && e.contains("mechanics"), "{e}");
     }
 
-    /// Solid fraction of a simple cubic lattice of touching spheres: the
-    /// cells of the interior are cubes of edge 2R, so φ → π/6 for the inner
-    /// particles (validation against the closed form; the surface cells are
-    /// clipped at 2R and so larger, which the inner region avoids).
+    /// Validation against closed forms: one sphere has the fraction
+    /// R³/(2R)³ = 1/8; two at centre distance d, whose envelopes (radius
+    /// ρ = 2R) overlap in a lens of volume π(4ρ + d)(2ρ − d)²/12, have
+    /// 2·(4/3)πR³ / (2·(4/3)πρ³ − lens); voxels of R/8, within 1 %.
     #[test]
-    fn simple_cubic_solid_fraction_is_pi_over_six() {
+    fn envelope_solid_fraction_matches_closed_forms() {
         let r = 25e-6;
-        let n = 7;
-        let mut c = Vec::new();
-        for k in 0..n {
-            for j in 0..n {
-                for i in 0..n {
-                    c.push(Vec3::new(1e-4 + 2.0 * r * i as f64, 1e-4 + 2.0 * r * j as f64, r + 2.0 * r * k as f64));
-                }
-            }
-        }
-        let inner: Vec<bool> = (0..c.len()).map(|q| {
-            let (i, j, k) = (q % n, (q / n) % n, q / (n * n));
-            (2..5).contains(&i) && (2..5).contains(&j) && (2..5).contains(&k)
-        }).collect();
-        let phi = region_solid_fraction(&c, &vec![r; c.len()], PeriodicBox::new(2e-3, 2e-3), &inner, r / 5.0);
-        assert!((phi - std::f64::consts::PI / 6.0).abs() < 0.01, "{phi}");
+        let pb = PeriodicBox::new(2e-3, 2e-3);
+        let one = region_solid_fraction(&[Vec3::new(1e-3, 1e-3, 1e-3)], &[r], pb, &[true], r / 8.0);
+        assert!((one - 0.125).abs() < 0.01 * 0.125, "{one}");
+        let (rho, d) = (2.0 * r, 1.8 * r);
+        let two = region_solid_fraction(&[Vec3::new(1e-3, 1e-3, 1e-3), Vec3::new(1e-3 + d, 1e-3, 1e-3)], &[r, r], pb, &[true, true], r / 8.0);
+        let sphere = |x: f64| (4.0 / 3.0) * std::f64::consts::PI * x.powi(3);
+        let lens = std::f64::consts::PI * (4.0 * rho + d) * (2.0 * rho - d).powi(2) / 12.0;
+        let want = 2.0 * sphere(r) / (2.0 * sphere(rho) - lens);
+        assert!((two - want).abs() < 0.01 * want, "{two} vs {want}");
+        // Closer centres: a denser region.
+        let closer = region_solid_fraction(&[Vec3::new(1e-3, 1e-3, 1e-3), Vec3::new(1e-3 + 1.2 * r, 1e-3, 1e-3)], &[r, r], pb, &[true, true], r / 8.0);
+        assert!(closer > two);
+        // A particle outside the region does not count.
+        let three = region_solid_fraction(&[Vec3::new(1e-3, 1e-3, 1e-3), Vec3::new(1e-3 + d, 1e-3, 1e-3)], &[r, r], pb, &[true, false], r / 8.0);
+        assert!((three - one).abs() < 1e-12);
     }
 }

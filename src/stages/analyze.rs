@@ -2,7 +2,10 @@
 //! from the heat run's artifacts.
 //!
 //! Inputs: `thermal_frames`, `peak_temperature`, `energy_ledger` (heat),
-//! `particles` (pack or import), `absorption_map`, `absorb_summary` (absorb).
+//! `particles` (pack or import), `absorption_map`, `absorb_summary` (absorb),
+//! and `densification` when heat wrote it (the `mechanics` effect; an
+//! optional input: absent, it is not part of the key), whose first and last
+//! solid fraction and largest displacement go into the report.
 //! Parameters: [`TrackParams`] (the `[analyze]` keys). Outputs `melt_pool`,
 //! `track_profile`, `melt_history`, `heat_affected_zone` and
 //! `analyze_summary`. The queries (polars lazy scans and joins over the
@@ -10,7 +13,7 @@
 //! molten volume and the heat-affected zone are in [`crate::analysis::track`].
 
 use super::slots::{
-    ABSORB_SUMMARY, ABSORPTION_MAP, ANALYZE_SUMMARY, ENERGY_LEDGER, HEAT_AFFECTED_ZONE, MELT_HISTORY, MELT_POOL, PARTICLES, PEAK_TEMPERATURE,
+    ABSORB_SUMMARY, ABSORPTION_MAP, ANALYZE_SUMMARY, DENSIFICATION, ENERGY_LEDGER, HEAT_AFFECTED_ZONE, MELT_HISTORY, MELT_POOL, PARTICLES, PEAK_TEMPERATURE,
     THERMAL_FRAMES, TRACK_PROFILE,
 };
 use crate::analysis::track::{self, TrackInputs, TrackParams};
@@ -41,7 +44,7 @@ impl Stage for Analyze {
     type Config = TrackParams;
 
     fn inputs() -> &'static [Slot] {
-        &[THERMAL_FRAMES, PEAK_TEMPERATURE, ENERGY_LEDGER, PARTICLES, ABSORPTION_MAP, ABSORB_SUMMARY]
+        &[THERMAL_FRAMES, PEAK_TEMPERATURE, ENERGY_LEDGER, PARTICLES, ABSORPTION_MAP, ABSORB_SUMMARY, DENSIFICATION]
     }
     fn outputs() -> &'static [Slot] {
         &[MELT_POOL, TRACK_PROFILE, MELT_HISTORY, HEAT_AFFECTED_ZONE, ANALYZE_SUMMARY]
@@ -79,6 +82,17 @@ impl Stage for Analyze {
         report.insert("particles_melted".into(), Value::from(s.particles_melted));
         report.insert("haz_particles".into(), Value::from(s.haz_particles));
         report.insert("ledger_imbalance_over_laser".into(), Value::from(s.ledger_imbalance_over_laser));
+        // `densification` (optional: heat with `mechanics`) is read when present.
+        if io.has_input(&DENSIFICATION) {
+            let d = track::densification(&io.input_parquet(&DENSIFICATION)?).map_err(|e| StageError::Physics { stage: Self::NAME.into(), message: e.to_string() })?;
+            if let Some(d) = d {
+                report.insert("heated_particles".into(), Value::from(d.heated_particles));
+                report.insert("solid_fraction_initial".into(), Value::from(d.solid_fraction_initial));
+                report.insert("solid_fraction_final".into(), Value::from(d.solid_fraction_final));
+                report.insert("mean_displacement_final_m".into(), Value::from(d.mean_displacement_final_m));
+                report.insert("largest_displacement_m".into(), Value::from(d.max_displacement_m));
+            }
+        }
         Ok(report)
     }
 }
