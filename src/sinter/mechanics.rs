@@ -99,7 +99,7 @@ use super::neck::NeckLaw;
 use super::viscosity::ViscosityLaw;
 use crate::thermal::{StepHook, StepView};
 use crate::dem::contact::{HertzNormal, NormalLaw};
-use crate::geometry::{Bed, CellGrid, CellList, ContactPairs, PeriodicBox, Vec3};
+use crate::geometry::{Bed, ContactPairs, PeriodicBox, Vec3};
 use crate::thermal::ThermalError;
 use std::collections::BTreeMap;
 
@@ -405,6 +405,11 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
         self.necks.len()
     }
 
+    /// Particles with a grown neck at the last update.
+    pub fn sintered(&self) -> &[bool] {
+        &self.sintered
+    }
+
     /// The largest neck angle the mechanics applies to each neck contact:
     /// half the smallest angle, in the initial bed, between two neck
     /// directions of either particle (π/2 for a doublet or a straight chain).
@@ -654,7 +659,9 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
 /// (the union of the spheres grown to twice their radius, which closes the
 /// pores between touching particles), cut at the floor z = 0. V_env is
 /// measured by counting the centres of cubic voxels of edge `voxel_m`, on a
-/// grid fixed in space, inside the bounding box of the envelope. As the
+/// grid fixed in space, inside the bounding box of the envelope (the region
+/// unwrapped around its first particle; it must be narrower than the box
+/// period less 4 R_max, or the envelope would meet its periodic image). As the
 /// region's centres draw together the envelope shrinks and the fraction
 /// rises; its absolute value counts the envelope's outer shell (thickness
 /// ~R), so it is below the bulk solid fraction of the powder. `in_region[i]`
@@ -662,18 +669,11 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
 pub fn region_solid_fraction(centres_m: &[Vec3], radii_m: &[f64], periodic: PeriodicBox, in_region: &[bool], voxel_m: f64) -> f64 {
     let members: Vec<usize> = (0..centres_m.len()).filter(|&i| in_region[i]).collect();
     let Some(&first) = members.first() else { return f64::NAN };
-    let r_max = radii_m.iter().copied().fold(0.0, f64::max);
-    let wrapped: Vec<Vec3> = centres_m.iter().map(|&c| periodic.wrap(c)).collect();
-    let z_lo = wrapped.iter().map(|c| c.z).fold(f64::INFINITY, f64::min);
-    let z_hi = wrapped.iter().map(|c| c.z).fold(f64::NEG_INFINITY, f64::max);
-    let reach = 3.0 * r_max;
-    let grid = CellGrid::new(periodic, z_lo, z_hi, reach);
-    let cells = CellList::build(&grid, &wrapped);
     // The region unwrapped around its first member.
-    let origin = wrapped[first];
+    let origin = periodic.wrap(centres_m[first]);
+    let unwrapped: Vec<Vec3> = members.iter().map(|&i| origin + periodic.separation(periodic.wrap(centres_m[i]), origin)).collect();
     let (mut lo, mut hi) = (Vec3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY), Vec3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY));
-    for &i in &members {
-        let c = origin + periodic.separation(wrapped[i], origin);
+    for (c, &i) in unwrapped.iter().zip(&members) {
         let m = 2.0 * radii_m[i];
         lo = Vec3::new(lo.x.min(c.x - m), lo.y.min(c.y - m), lo.z.min(c.z - m));
         hi = Vec3::new(hi.x.max(c.x + m), hi.y.max(c.y + m), hi.z.max(c.z + m));
@@ -681,32 +681,28 @@ pub fn region_solid_fraction(centres_m: &[Vec3], radii_m: &[f64], periodic: Peri
     lo.z = lo.z.max(0.0);
     let count = |a: f64, b: f64| (((b - a) / voxel_m).ceil() as usize).max(1);
     let (nx, ny, nz) = (count(lo.x, hi.x), count(lo.y, hi.y), count(lo.z, hi.z));
-    let mut voxels = 0u64;
-    for iz in 0..nz {
-        let z = lo.z + (iz as f64 + 0.5) * voxel_m;
-        if z < 0.0 {
-            continue;
-        }
-        for iy in 0..ny {
-            let y = lo.y + (iy as f64 + 0.5) * voxel_m;
-            for ix in 0..nx {
-                let p = Vec3::new(lo.x + (ix as f64 + 0.5) * voxel_m, y, z);
-                let pw = periodic.wrap(p);
-                let mut inside = false;
-                grid.for_each_neighbour(grid.coords(pw), |cell| {
-                    for &k in cells.cell(cell) {
-                        let k = k as usize;
-                        if !inside && in_region[k] && periodic.separation(wrapped[k], pw).norm() <= 2.0 * radii_m[k] {
-                            inside = true;
-                        }
+    // Each grown sphere marks the voxels whose centres it contains.
+    let mut inside = vec![false; nx * ny * nz];
+    let index = |v: f64, o: f64, n: usize| (((v - o) / voxel_m).floor().max(0.0) as usize).min(n - 1);
+    for (c, &i) in unwrapped.iter().zip(&members) {
+        let rho = 2.0 * radii_m[i];
+        let (x0, x1) = (index(c.x - rho, lo.x, nx), index(c.x + rho, lo.x, nx));
+        let (y0, y1) = (index(c.y - rho, lo.y, ny), index(c.y + rho, lo.y, ny));
+        let (z0, z1) = (index(c.z - rho, lo.z, nz), index(c.z + rho, lo.z, nz));
+        for iz in z0..=z1 {
+            let dz = lo.z + (iz as f64 + 0.5) * voxel_m - c.z;
+            for iy in y0..=y1 {
+                let dy = lo.y + (iy as f64 + 0.5) * voxel_m - c.y;
+                for ix in x0..=x1 {
+                    let dx = lo.x + (ix as f64 + 0.5) * voxel_m - c.x;
+                    if dx * dx + dy * dy + dz * dz <= rho * rho {
+                        inside[(iz * ny + iy) * nx + ix] = true;
                     }
-                });
-                if inside {
-                    voxels += 1;
                 }
             }
         }
     }
+    let voxels = inside.iter().filter(|&&b| b).count();
     let solid: f64 = members.iter().map(|&i| (4.0 / 3.0) * std::f64::consts::PI * radii_m[i].powi(3)).sum();
     solid / (voxels as f64 * voxel_m * voxel_m * voxel_m)
 }

@@ -596,7 +596,7 @@ pub struct HeatResult {
     pub mechanics: Option<MechanicsResult>,
 }
 
-/// Voxels per radius of the smallest heated particle in the solid-fraction
+/// Voxels per mean radius of the heated particles in the solid-fraction
 /// measure of `densification` ([`region_solid_fraction`]).
 pub const DENSIFICATION_VOXELS_PER_RADIUS: f64 = 4.0;
 
@@ -695,13 +695,14 @@ impl Sintering {
 }
 
 /// Rows of `particle_positions` and `densification` from the centres at every
-/// frame; the heated region is the particles whose peak temperature reached
-/// `melt_onset_k` during the run.
-pub fn mechanics_rows(frames: &[(u32, f64, Vec<Vec3>)], m: &Mechanics, peaks: &[thermal::Peak], melt_onset_k: f64) -> MechanicsResult {
+/// frame. The heated region is the particles that sintered: those with a
+/// grown neck (θ > 0) at the end of the run ([`Mechanics::sintered`]).
+pub fn mechanics_rows(frames: &[(u32, f64, Vec<Vec3>)], m: &Mechanics) -> MechanicsResult {
     use rayon::prelude::*;
-    let heated: Vec<bool> = peaks.iter().map(|p| p.max_temperature_k >= melt_onset_k).collect();
+    let heated: Vec<bool> = m.sintered().to_vec();
     let heated_particles = heated.iter().filter(|&&h| h).count();
-    let voxel_m = m.radii_m.iter().zip(&heated).filter(|(_, h)| **h).map(|(r, _)| *r).fold(f64::INFINITY, f64::min) / DENSIFICATION_VOXELS_PER_RADIUS;
+    let mean_r = m.radii_m.iter().zip(&heated).filter(|(_, h)| **h).map(|(r, _)| *r).sum::<f64>() / heated_particles.max(1) as f64;
+    let voxel_m = mean_r / DENSIFICATION_VOXELS_PER_RADIUS;
     let mut positions = Vec::with_capacity(frames.len() * m.ids.len());
     for (frame_index, time_s, centres) in frames {
         for (i, c) in centres.iter().enumerate() {
@@ -803,8 +804,7 @@ pub fn simulate(
         .collect();
     let (necks, sintering_contacts, mechanics) = match sintering.map(Sintering::into_parts) {
         Some((rows, n, mech)) => {
-            let onset = cfg.material.phase.as_ref().map_or(f64::INFINITY, |ph| ph.melt_onset_k);
-            (Some(rows), n, mech.map(|(frames, m)| mechanics_rows(&frames, &m, &summary.peaks, onset)))
+            (Some(rows), n, mech.map(|(frames, m)| mechanics_rows(&frames, &m)))
         }
         None => (None, 0, None),
     };

@@ -381,7 +381,7 @@ pub const PARTICLE_POSITIONS: Slot = Slot {
 /// Densification of the heated region under the `mechanics` effect of `heat` (optional).
 pub const DENSIFICATION: Slot = Slot {
     name: "densification",
-    doc: "per output frame: the heated region (particles whose peak temperature reached the melting onset), its envelope solid fraction (sphere volume over the volume within 2R of its centres, above the floor, counted on voxels of R_min/4) and the mean and largest displacement of its particles from the initial bed; sorted by frame_index; written only with the `mechanics` effect",
+    doc: "per output frame: the heated region (the particles that sintered: a grown neck at the end of the run), its envelope solid fraction (sphere volume over the volume within 2R of its centres, above the floor, counted on voxels of a quarter of its mean radius) and the mean and largest displacement of its particles from the initial bed; sorted by frame_index; written only with the `mechanics` effect",
     optional: true,
     schema: || {
         schema(&[
