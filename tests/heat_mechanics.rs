@@ -192,16 +192,16 @@ fn three_mutually_touching_molten_particles_shrink_together() {
     assert_eq!(out.mech.summary.unconverged_steps, 0);
 }
 
-/// Hard case: a molten particle without neighbours above the floor falls at
-/// the (capped) Stokes speed until it rests on the floor, and no NaN appears.
+/// Hard case: a molten particle without neighbours above the floor: nothing
+/// pulls it, and the initial bed is taken as settled, so it stays where it
+/// is (no neck, no NaN, no motion).
 #[test]
-fn a_molten_particle_with_no_neighbours_falls_to_the_floor_and_rests() {
+fn a_molten_particle_with_no_neighbours_stays_and_stays_finite() {
     let sys = system(&[[1e-3, 1e-3, 4.0 * R]], Bottom::Adiabatic);
     let out = mech_run(&sys, 1e3, &molten(1, 470.0), 0.2, 0.01, MechanicsParams::default()).unwrap();
-    let z: Vec<f64> = out.centres.iter().map(|c| c[0].z).collect();
-    assert!(z.windows(2).all(|w| w[1] <= w[0]), "{z:?}");
-    assert_eq!(*z.last().unwrap(), R, "{z:?}");
+    assert!(out.centres.iter().all(|c| c[0] == Vec3::new(1e-3, 1e-3, 4.0 * R)), "{:?}", out.centres.last());
     assert!(out.states.iter().flatten().all(|s| s.temperature_k.is_finite()));
+    assert_eq!(out.mech.summary.unconverged_steps, 0);
 }
 
 /// Hard case: a pair that crystallises in the middle of neck growth stops

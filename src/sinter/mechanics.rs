@@ -51,9 +51,12 @@
 //! 3. *Gravity.* The surface-tension forces of the necks (~2πγx ≈ 1e-6 N)
 //!    exceed the weight of a particle (~6e-10 N) a thousandfold (Bond number
 //!    ρgR²/γ ≈ 2e-4), and the settled bed carries its weight through its
-//!    cohesive, frictional contacts. **Assumption:** a particle that keeps a
-//!    contact (a neck, a touching pair within the tolerance, or the floor) is
-//!    held by it; a particle without any falls at the Stokes speed in the gas,
+//!    cohesive, frictional contacts. **Assumption:** the settled bed is the
+//!    pack's equilibrium (with its cohesion and rolling resistance), so a
+//!    particle still at its initial position is held as it was, and a
+//!    particle that keeps a contact (a neck, a touching pair within the
+//!    tolerance, or the floor) is held by it; a particle that has moved and
+//!    has no contact left falls at the Stokes speed in the gas,
 //!    v = 2ρgR²/(9μ_g) (G. G. Stokes, "On the effect of the internal friction of
 //!    fluids on the motion of pendulums", *Trans. Camb. Philos. Soc.* 9 (1851)
 //!    8–106), by at most `max_fall_over_radius` radii per step (so it cannot
@@ -423,7 +426,12 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
     /// Is particle `i` held (a neck, a touching pair, or the floor) at the current positions?
     fn supported(&self, approach_m: &[Option<f64>]) -> Vec<bool> {
         let tol = self.params.tolerance_m;
-        let mut held: Vec<bool> = (0..self.ids.len()).map(|i| self.position_m[i].z <= self.floor_min_z[i] + tol).collect();
+        // The settled bed is the pack's equilibrium (cohesion, friction and
+        // rolling resistance included): a particle that has not moved from it
+        // is held as it was.
+        let mut held: Vec<bool> = (0..self.ids.len())
+            .map(|i| self.position_m[i].z <= self.floor_min_z[i] + tol || (self.position_m[i] - self.reference_m[i]).norm() <= tol)
+            .collect();
         for (k, n) in self.necks.iter().enumerate() {
             let d = self.periodic.separation(self.position_m[n.j], self.position_m[n.i]).norm();
             if approach_m[k].is_some() || d <= n.rest_m + tol {
@@ -826,11 +834,15 @@ mod tests {
         assert_eq!(m.summary.unconverged_steps, 0);
     }
 
-    /// Without contacts a particle falls by the capped Stokes drift until it
-    /// rests on the floor at z = R.
+    /// An undisturbed particle is held (the settled bed is an equilibrium);
+    /// once moved and without contacts it falls by the capped Stokes drift
+    /// until it rests on the floor at z = R.
     #[test]
     fn a_free_particle_falls_to_the_floor_and_stops() {
         let mut m = mech(&[[5e-4, 5e-4, 2e-4]], &[], MechanicsParams::default());
+        m.step(0.0, 1e-3, &[]).unwrap();
+        assert_eq!(m.position_m[0].z, 2e-4);
+        m.position_m[0].z -= 1e-8;
         let mut steps = 0;
         while m.position_m[0].z > 25e-6 && steps < 1000 {
             m.step(steps as f64 * 1e-3, 1e-3, &[]).unwrap();
