@@ -354,11 +354,15 @@ fn a_heated_scene_densifies_far_particles_stay_and_threads_agree() {
     let last_frame = pos.last().unwrap()["frame_index"].clone();
     let last: Vec<&serde_json::Value> = pos.iter().filter(|r| r["frame_index"] == last_frame).collect();
     let xyz = |r: &serde_json::Value| [r["x_m"].as_f64().unwrap(), r["y_m"].as_f64().unwrap(), r["z_m"].as_f64().unwrap()];
-    let heated: Vec<[f64; 3]> = frame0.iter().zip(&peaks).filter(|(_, p)| p["t_max_k"].as_f64().unwrap() >= onset).map(|(r, _)| xyz(r)).collect();
-    assert!(heated.len() >= 5, "only {} particles reached the melting onset", heated.len());
+    let necks = rows(&s1, h1["outputs"]["necks"].as_str().unwrap());
+    let sintered: std::collections::BTreeSet<u64> = necks.iter().flat_map(|n| [n["particle_i"].as_u64().unwrap(), n["particle_j"].as_u64().unwrap()]).collect();
+    let heated: Vec<[f64; 3]> = frame0.iter().filter(|r| sintered.contains(&r["particle_id"].as_u64().unwrap())).map(|r| xyz(r)).collect();
+    assert!(heated.len() >= 5, "only {} particles sintered", heated.len());
+    assert!(peaks.iter().filter(|p| p["t_max_k"].as_f64().unwrap() >= onset).count() >= heated.len());
     let l = 0.3e-3;
     let image = |d: f64| d - l * (d / l).round();
     let mut far = 0;
+    let mut far_moved = 0.0_f64;
     for (r0, r1) in frame0.iter().zip(&last) {
         let p = xyz(r0);
         let near = heated.iter().any(|h| {
@@ -368,10 +372,11 @@ fn a_heated_scene_densifies_far_particles_stay_and_threads_agree() {
         if !near {
             far += 1;
             let d = r1["displacement_m"].as_f64().unwrap();
-            assert!(d <= 1e-9, "far particle {} moved {d} m", r1["particle_id"]);
+            far_moved = far_moved.max(d);
         }
     }
     assert!(far > 20, "only {far} far particles");
+    assert!(far_moved <= 1e-9, "a far particle moved {far_moved} m ({far} far particles)");
     let moved = last.iter().map(|r| r["displacement_m"].as_f64().unwrap()).fold(0.0, f64::max);
     assert!(moved > 1e-7, "the track did not move: {moved} m");
     let (phi0, phi1) = (dens[0]["solid_fraction"].as_f64().unwrap(), dens.last().unwrap()["solid_fraction"].as_f64().unwrap());

@@ -65,6 +65,10 @@
 //!    (projected Gauss–Seidel: necks, then pairs, then the floor, each in a
 //!    fixed order; sweeps alternate forward and backward), a correction split
 //!    between the two particles in inverse proportion to their masses
+//!    (**assumption:** a particle that does not sinter is part of the cold
+//!    cohesive skeleton and immobile while it touches the floor or another
+//!    non-sintering particle; it moves once it rests on sintering particles
+//!    only)
 //!    (M. Müller, B. Heidelberger, M. Hennix & J. Ratcliff, "Position based
 //!    dynamics", *J. Vis. Commun. Image Represent.* 18 (2007) 109–118,
 //!    doi:10.1016/j.jvcir.2007.01.005), until no particle moves by more than
@@ -267,6 +271,8 @@ pub struct Mechanics<M: Mobility = InverseMass, F: FreeFall = StokesFall, C: Con
     pub periodic: PeriodicBox,
     pub summary: MechanicsSummary,
     weight: Vec<f64>,
+    /// Weights of the current update (0: immobile, see the module doc).
+    weight_now: Vec<f64>,
     step_start: Vec<Vec3>,
     floor_min_z: Vec<f64>,
     necks: Vec<NeckLink>,
@@ -312,7 +318,7 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
             return Err(bed_error("mechanics: particle ids are not strictly ascending".into()));
         }
         let n = ids.len();
-        let weight = radii_m.iter().map(|&r| mobility.weight(r)).collect();
+        let weight: Vec<f64> = radii_m.iter().map(|&r| mobility.weight(r)).collect();
         let floor_min_z = centres_m.iter().zip(&radii_m).map(|(c, &r)| c.z.min(r)).collect();
         let neck_links: Vec<NeckLink> = necks
             .iter()
@@ -349,6 +355,7 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
             position_m: centres_m.clone(),
             periodic,
             summary: MechanicsSummary::default(),
+            weight_now: weight.clone(),
             weight,
             step_start: vec![Vec3::ZERO; n],
             floor_min_z,
@@ -470,7 +477,10 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
         }
         let n = sep / d;
         let c = d - target;
-        let (wi, wj) = (self.weight[i], self.weight[j]);
+        let (wi, wj) = (self.weight_now[i], self.weight_now[j]);
+        if !(wi + wj > 0.0) {
+            return Ok(0.0);
+        }
         let (si, sj) = (wi / (wi + wj), wj / (wi + wj));
         self.position_m[i] += n * (si * c);
         self.position_m[j] -= n * (sj * c);
@@ -486,7 +496,7 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
 
     fn project_floor(&mut self, i: usize) -> f64 {
         let c = self.floor_min_z[i] - self.position_m[i].z;
-        if c <= 0.0 {
+        if c <= 0.0 || self.weight_now[i] == 0.0 {
             return 0.0;
         }
         self.position_m[i].z += c;
@@ -541,6 +551,29 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
                 self.sintered[l.i] = true;
                 self.sintered[l.j] = true;
             }
+        }
+        // Mobility: a sintering particle moves; a particle that does not
+        // sinter is part of the cold skeleton, immobile while it touches the
+        // floor or another particle that does not sinter, and moves (with the
+        // sintering particles it rests on) once it touches neither.
+        let tol_a = self.params.tolerance_m;
+        let mut anchored: Vec<bool> = (0..self.ids.len()).map(|i| self.position_m[i].z <= self.floor_min_z[i] + tol_a).collect();
+        let anchor = |i: usize, j: usize, min_m: f64, anchored: &mut Vec<bool>| {
+            if !self.sintered[i] && !self.sintered[j] && self.periodic.separation(self.position_m[j], self.position_m[i]).norm() <= min_m + tol_a {
+                anchored[i] = true;
+                anchored[j] = true;
+            }
+        };
+        for (k, l) in self.necks.iter().enumerate() {
+            if approach_m[k].is_none() {
+                anchor(l.i, l.j, l.rest_m, &mut anchored);
+            }
+        }
+        for l in &self.pairs {
+            anchor(l.i, l.j, l.min_m, &mut anchored);
+        }
+        for i in 0..self.ids.len() {
+            self.weight_now[i] = if self.sintered[i] || !anchored[i] { self.weight[i] } else { 0.0 };
         }
         // Two sintering (molten) particles that meet without a neck of the
         // initial bed merge: no contact constraint between them (assumption).
