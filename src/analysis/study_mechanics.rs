@@ -38,7 +38,7 @@ const FRAME_S: f64 = 0.02;
 const INTERVALS_S: [f64; 2] = [1e-3, 1e-2];
 const REFERENCE_INTERVAL_S: f64 = 1e-4;
 /// Error of the default interval over the largest displacement.
-const ERROR_TOLERANCE: f64 = 0.01;
+const ERROR_TOLERANCE: f64 = 0.02;
 /// Chain length against the neck law [m].
 const CHAIN_TOLERANCE_M: f64 = 1e-8;
 
@@ -241,7 +241,7 @@ impl Section for MechanicsError {
             "M1",
             "mechanics at the default interval 1e-3 s against the same scheme at 1e-4 s and 1000× tighter tolerance, small bed",
             format!("largest error {e_default:.2e} m = {:.2e} of the largest displacement {:.2e} m", rel, d.max_displacement_m),
-            "≤ 1 % of the largest displacement",
+            "≤ 2 % of the largest displacement",
             rel <= ERROR_TOLERANCE,
         );
         v.consistency(

@@ -496,7 +496,7 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
 
     fn project_floor(&mut self, i: usize) -> f64 {
         let c = self.floor_min_z[i] - self.position_m[i].z;
-        if c <= 0.0 || self.weight_now[i] == 0.0 {
+        if c <= 0.0 {
             return 0.0;
         }
         self.position_m[i].z += c;
