@@ -65,7 +65,7 @@ fn every_column_name_carries_a_unit_or_is_dimensionless() {
         "damping_constant", "absorbed", "absorbed_std_err", "reflected", "reflected_std_err", "transmitted",
         "transmitted_std_err", "capped", "capped_std_err", "roulette_balance", "roulette_balance_std_err",
         "absorbed_fraction", "r_s_in", "r_p_in", "r_in", "r_s_out", "r_p_out", "r_out",
-        "frame_index", "melt_fraction", "final_melt_fraction", "molten_particles", "settled", "frames", "particles", "max_melt_fraction", "haz_particles", "ledger_imbalance_over_laser", "mean_absorptance", "particles_melted", "particles_partly_melted",
+        "frame_index", "melt_fraction", "final_melt_fraction", "molten_particles", "settled", "frames", "particles", "max_melt_fraction", "haz_particles", "ledger_imbalance_over_laser", "mean_absorptance", "particles_melted", "particles_partly_melted", "heated_particles",
     ];
     for stage in registry() {
         for slot in stage.outputs() {
