@@ -7,7 +7,8 @@
 //! physics is [`crate::thermal`].
 //!
 //! Effects (`effects = [...]`): `contact_conduction`, `gas_conduction`,
-//! `radiation_loss`, `convection_loss`, `phase_change`, `sintering`. An
+//! `radiation_loss`, `convection_loss`, `phase_change`, `sintering`,
+//! `mechanics`. An
 //! effect that is off is `None` in [`HeatConfig`], so neither it nor its
 //! parameters (or the material values only it reads) reach the cache key.
 //!
@@ -19,6 +20,16 @@
 //! the material's Arrhenius law (`melt_viscosity_*` entries), or a constant
 //! `sintering_viscosity_pa_s`; γ: the material's `surface_tension_n_per_m`.
 //! The optional output `necks` is written only with the effect on.
+//!
+//! `mechanics` (needs `sintering`): the particles move as their necks grow,
+//! by the quasi-static scheme of [`crate::sinter::mechanics`] (necks hold the
+//! Pokluda doublet's centre distance, other contacts are rigid, unilateral
+//! and frictional with the material's `sliding_friction`, gravity acts on a
+//! moved particle without contact), updated every `mechanics_interval_s`
+//! and at every output frame. It writes the optional outputs
+//! `particle_positions` and `densification` (the sintered region's envelope
+//! solid fraction, [`crate::sinter::region_solid_fraction`], and its mean and
+//! largest displacement). The conduction network keeps the initial geometry.
 //!
 //! The contact radius comes from the bed's overlaps, corrected from the
 //! modulus the overlaps were produced with (the `domain` column
