@@ -352,6 +352,7 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_heat_analytic::Analytic>,
     run_section::<super::study_heat_liggghts::AgainstLiggghts>,
     run_section::<super::study_sinter::Sinter>,
+    run_section::<super::study_mechanics::MechanicsError>,
     run_section::<super::study_track::Track>,
     run_section::<super::study_cost_heat::CostHeat>,
     run_section::<super::study_cost_dem::CostDem>,
