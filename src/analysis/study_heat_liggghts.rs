@@ -134,7 +134,7 @@ impl Section for AgainstLiggghts {
         let (fig, tab) = (figure_path(NAME), table_path(NAME));
         let s = &mut v.text;
         s.push_str(&format!(
-            "### 5d. Against LIGGGHTS (another code)\n\n![pbfsim vs LIGGGHTS]({fig})\n\n*Compares* pbfsim's `heat` with \
+            "### 4d. Against LIGGGHTS (another code)\n\n![pbfsim vs LIGGGHTS]({fig})\n\n*Compares* pbfsim's `heat` with \
              LIGGGHTS-PUBLIC 3.8 (`fix heat/gran/conduction`) on one frozen bed: {} PA12 particles packed by `pack` \
              (scene `liggghts_conduction.toml`), {} contacts, the particles below the median centre height at the preheat \
              + {} K, the rest at the preheat (span {} K). Both: density, constant cp and k_s (0.238 W/(m K), the 170 °C \

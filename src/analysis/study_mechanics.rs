@@ -261,7 +261,7 @@ impl Section for MechanicsError {
         let runs: Vec<String> =
             d.runs.iter().map(|(dt, r)| format!("{dt:.0e} s: {} updates, {} sweeps, {} unconverged", r.updates, r.sweeps, r.unconverged)).collect();
         v.text = format!(
-            "### Mechanics over seconds: error of the quasi-static scheme\n\n\
+            "### 5b. Mechanics over seconds: error of the quasi-static scheme\n\n\
              The `mechanics` effect moves the particles quasi-statically: each neck holds its centre distance at \
              d₀ − Δ(θ) of the Pokluda doublet, other contacts are rigid, unilateral and frictional (position-level \
              Coulomb), a particle without contact falls at the Stokes speed, all resolved by projected Gauss–Seidel \
@@ -281,8 +281,11 @@ impl Section for MechanicsError {
         );
         v.assumptions.push(
             "Mechanics: quasi-static (the elastic relaxation, ~1e-7 s, is instantaneous on the neck time); contacts without a \
-             neck are rigid (the Hertz overlap under a particle's weight at the real modulus is ~3e-11 m); a particle that keeps \
-             a contact is held by it; pairwise necks up to the angle where their caps on a sphere would intersect; the thermal \
+             neck are rigid (the Hertz overlap under a particle's weight at the real modulus is ~3e-11 m); a particle that does \
+             not sinter cannot move while it touches the floor or another such particle, and one still at its initial position \
+             is held there (without these two rules the default bed collapsed under the rigid projection: 1854 of 2000 \
+             particles moved, up to 122 µm), so the far-field check of the default scene tests this assumption, not the \
+             rearrangement of the surrounding powder, which is not modelled; pairwise necks up to the angle where their caps on a sphere would intersect; the thermal \
              network keeps the initial geometry."
                 .into(),
         );
