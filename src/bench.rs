@@ -265,6 +265,10 @@ pub fn run_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
 
 const DEFAULT_SCENE: &str = "stages/example.toml";
 const HEAT_IMPLICIT_SCENE: &str = "stages/bench/heat_implicit.toml";
+/// The default scene without sintering and mechanics: the explicit
+/// conduction kernel alone (the default scene's heat time also holds the
+/// mechanics updates, which are not contact updates).
+const HEAT_EXPLICIT_SCENE: &str = "stages/bench/heat_explicit.toml";
 
 /// A scene of the heat benchmark, with its plan cut before `heat`.
 struct HeatScene {
@@ -305,7 +309,7 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
     match c.label.as_str() {
         "default_scene_explicit" | "default_scene_implicit" | "memory_heat" => {
             let implicit = c.args.get("implicit").copied().unwrap_or(0.0) > 0.0;
-            let hs = heat_scene(if implicit { HEAT_IMPLICIT_SCENE } else { DEFAULT_SCENE })?;
+            let hs = heat_scene(if implicit { HEAT_IMPLICIT_SCENE } else { HEAT_EXPLICIT_SCENE })?;
             let inputs = heat_inputs(&hs, store)?;
             let particles = inputs.get("particles").map_or(0, |b| b.num_rows()) as f64;
             let progress = Progress::hidden();
@@ -543,7 +547,7 @@ pub fn run_all(opts: &BenchOptions) -> Result<String, Error> {
         absorb_bed(&opts.store)?;
     }
     if wanted("heat") {
-        for scene in [DEFAULT_SCENE, HEAT_IMPLICIT_SCENE] {
+        for scene in [DEFAULT_SCENE, HEAT_EXPLICIT_SCENE, HEAT_IMPLICIT_SCENE] {
             heat_inputs(&heat_scene(scene)?, &opts.store)?;
         }
     }
@@ -697,7 +701,7 @@ fn heat_summary(rows: &[Measurement]) -> String {
     for t in [1, 2] {
         if let Some(m) = by("default_scene_explicit", t) {
             md.push_str(&format!(
-                "- Explicit, default scene (`stages/example.toml`), {t} thread(s): heat stage {:.2} s, {:.0} steps × {:.0} links = {:.3e} contact updates/s{}.\n",
+                "- Explicit, default scene without sintering and mechanics (`stages/bench/heat_explicit.toml`), {t} thread(s): heat stage {:.2} s, {:.0} steps × {:.0} links = {:.3e} contact updates/s{}.\n",
                 m.seconds,
                 x(Some(m), "steps"),
                 x(Some(m), "links"),
@@ -739,7 +743,7 @@ fn heat_summary(rows: &[Measurement]) -> String {
     if let (Some(m), Some(b)) = (by("memory_heat", 1), base) {
         let n = x(Some(m), "particles");
         md.push_str(&format!(
-            "- Memory, heat (default scene, {n:.0} particles): peak RSS {:.1} MiB − child holding the same inputs {:.1} MiB = {:.0} bytes/particle, of which the network's links and adjacency {:.0} bytes/particle; the rest includes the thermal frames output ({:.0} steps).\n",
+            "- Memory, heat (`stages/bench/heat_explicit.toml`, {n:.0} particles): peak RSS {:.1} MiB − child holding the same inputs {:.1} MiB = {:.0} bytes/particle, of which the network's links and adjacency {:.0} bytes/particle; the rest includes the thermal frames output ({:.0} steps).\n",
             m.peak_rss_bytes as f64 / 1048576.0,
             b / 1048576.0,
             (m.peak_rss_bytes as f64 - b) / n,
