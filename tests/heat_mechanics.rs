@@ -23,8 +23,9 @@ use pbfsim::thermal::{
     Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, Frame, LaserSource, NetworkParams, Particle, PhaseState, RunParams, Scheme, StepHook,
     SurfaceLosses, ThermalBed, ThermalMaterial, ThermalSystem, run_with_hook,
 };
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
+
+use std::path::Path;
 
 const R: f64 = 25e-6;
 const GAMMA: f64 = 0.035;
@@ -238,54 +239,17 @@ fn viscosities_of_1e12_and_1e2_are_handled() {
 
 // ---------------------------------------------------------------- stage level
 
-const BIN: &str = env!("CARGO_BIN_EXE_pbfsim");
-const DEFAULT_EFFECTS: &str = r#""contact_conduction", "gas_conduction", "radiation_loss", "convection_loss", "phase_change""#;
+use support::DEFAULT_HEAT_EFFECTS as DEFAULT_EFFECTS;
 
-/// The 200-particle bed of tests/heat_stage.rs, a short scan and dwell.
+/// The 200-particle small scene with 100 ms of heating after the scan.
 fn scene(heat: &str) -> String {
-    format!(
-        r#"stages = ["heat"]
-[material]
-file = "{}/data/materials/pa12.toml"
-[pack]
-particle_count = 200
-box_x_mm = 0.3
-box_y_mm = 0.3
-[absorb]
-beam_radius_um = 60.0
-scan_start_mm = [0.1, 0.15]
-scan_end_mm = [0.2, 0.15]
-rays_per_position = 2000
-[heat]
-beam_radius_um = 60.0
-dwell_time_s = 0.1
-output_interval_s = 0.02
-{heat}
-"#,
-        env!("CARGO_MANIFEST_DIR")
-    )
-}
-
-fn pbfsim(args: &[&str], threads: Option<&str>) -> Output {
-    let mut c = Command::new(BIN);
-    c.args(args);
-    if let Some(t) = threads {
-        c.env("RAYON_NUM_THREADS", t);
-    }
-    c.output().unwrap()
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
+    let tail = format!("[heat]\nbeam_radius_um = 60.0\ndwell_time_s = 0.1\noutput_interval_s = 0.02\n{heat}\n");
+    support::SmallScene { stages: &["heat"], material_extra: "", particle_count: 200, tail: &tail }.text()
 }
 
 fn run(dir: &Path, heat: &str, store: &Path, threads: Option<&str>) -> Vec<serde_json::Value> {
-    let s = write(dir, "scene.toml", &scene(heat));
-    let out = pbfsim(&["run", s.to_str().unwrap(), "--store", store.to_str().unwrap(), "--json"], threads);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    let s = support::write(dir, "scene.toml", &scene(heat));
+    support::run_threads(&s, store, threads)
 }
 
 fn stage<'a>(v: &'a [serde_json::Value], name: &str) -> &'a serde_json::Value {
@@ -293,9 +257,7 @@ fn stage<'a>(v: &'a [serde_json::Value], name: &str) -> &'a serde_json::Value {
 }
 
 fn rows(store: &Path, hash: &str) -> Vec<serde_json::Value> {
-    let out = pbfsim(&["show", hash, "--json", "--store", store.to_str().unwrap()], None);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    support::show_rows(store, hash)
 }
 
 fn mech_effects(extra: &str) -> String {
@@ -386,8 +348,8 @@ fn a_heated_scene_densifies_far_particles_stay_and_threads_agree() {
 #[test]
 fn mechanics_without_sintering_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let s = write(dir.path(), "bad.toml", &scene(&format!("effects = [{DEFAULT_EFFECTS}, \"mechanics\"]")));
-    let out = pbfsim(&["run", s.to_str().unwrap(), "--store", dir.path().join("st").to_str().unwrap()], None);
+    let s = support::write(dir.path(), "bad.toml", &scene(&format!("effects = [{DEFAULT_EFFECTS}, \"mechanics\"]")));
+    let out = support::pbfsim_threads(&["run", s.to_str().unwrap(), "--store", dir.path().join("st").to_str().unwrap()], None);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("mechanics") && err.contains("sintering"), "{err}");

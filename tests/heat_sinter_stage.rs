@@ -10,7 +10,7 @@ mod support;
 use std::path::Path;
 use support::{pbfsim, write, SmallScene};
 
-const DEFAULT_EFFECTS: &str = r#""contact_conduction", "gas_conduction", "radiation_loss", "convection_loss", "phase_change""#;
+use support::DEFAULT_HEAT_EFFECTS as DEFAULT_EFFECTS;
 
 /// The 200-particle small scene of tests/heat_stage.rs, with the short `[heat]`.
 fn scene(heat: &str) -> String {

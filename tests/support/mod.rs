@@ -65,6 +65,9 @@ pub fn small_scene(targets: &[&str]) -> String {
     SmallScene { stages: targets, material_extra: "", particle_count: 200, tail: "" }.text()
 }
 
+/// The heat stage's default `effects`, as a scene spells them (to append one).
+pub const DEFAULT_HEAT_EFFECTS: &str = r#""contact_conduction", "gas_conduction", "radiation_loss", "convection_loss", "phase_change""#;
+
 /// The `[heat]` section of the heat tests: the absorb beam, a 50 ms dwell,
 /// frames every 10 ms, then `extra` keys.
 pub fn short_heat(extra: &str) -> String {
