@@ -154,7 +154,7 @@ impl Section for CostBed {
         let best = pareto::cheapest_within(&s, TOLERANCE);
         let def = s.iter().find(|x| x.default).map_or(f64::NAN, |x| x.error);
         let ok = v.consistency(
-            "C5",
+            "K5",
             "bed size: the default box against the largest, worst relative error of peak rise, melt depth, width, molten volume, absorptance",
             format!("{def:.3}"),
             "≤ 0.10",

@@ -183,8 +183,8 @@ impl Section for CostDem {
         let (np, nz) = d.noise();
         let def = d.default_row();
         let (dp, dz) = def.map_or((f64::NAN, f64::NAN), |r| ((r.phi - d.reference.phi).abs(), (r.coordination - d.reference.coordination).abs()));
-        let ok_p = v.consistency("C3", "DEM: the default step and settling give φ within 0.01 of the fine reference", format!("{dp:.4}"), "≤ 0.01", dp <= PHI_TOL);
-        let ok_z = v.consistency("C4", "DEM: the default step and settling give Z within 0.1 of the fine reference", format!("{dz:.3}"), "≤ 0.1", dz <= COORD_TOL);
+        let ok_p = v.consistency("K3", "DEM: the default step and settling give φ within 0.01 of the fine reference", format!("{dp:.4}"), "≤ 0.01", dp <= PHI_TOL);
+        let ok_z = v.consistency("K4", "DEM: the default step and settling give Z within 0.1 of the fine reference", format!("{dz:.3}"), "≤ 0.1", dz <= COORD_TOL);
         let same: Vec<String> = d
             .rows
             .iter()

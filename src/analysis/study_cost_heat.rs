@@ -186,7 +186,7 @@ impl Section for CostHeat {
         let s = settings(d);
         let best = pareto::cheapest_within(&s, TOLERANCE);
         let ok = v.consistency(
-            "C1",
+            "K1",
             "heat time step on the laser track: cheapest setting within 1 % (worst of peak rise, final field, molten volume) of a fixed fine-step reference",
             best.map_or("none".into(), |i| format!("{} ({} steps)", s[i].label, s[i].cost)),
             "exists",
@@ -194,7 +194,7 @@ impl Section for CostHeat {
         );
         let def = d.rows.iter().find(|r| r.scheme == Scheme::Explicit && r.factor == HeatParams::default().explicit_safety);
         let def_err = def.map_or(f64::NAN, Row::error);
-        let ok_d = v.consistency("C2", "heat: the default step (explicit, safety 0.5) within 1 % on the laser track", format!("{def_err:.2e}"), "≤ 1e-2", def_err <= TOLERANCE);
+        let ok_d = v.consistency("K2", "heat: the default step (explicit, safety 0.5) within 1 % on the laser track", format!("{def_err:.2e}"), "≤ 1e-2", def_err <= TOLERANCE);
         let s_md = pareto::markdown(&s, TOLERANCE, "time steps");
         let worst_part = def.map_or("", |r| {
             if r.field_error >= r.peak_error.max(r.volume_error) {

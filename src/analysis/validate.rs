@@ -35,6 +35,8 @@ pub enum Error {
     Missing(String),
     #[error("table `{table}`: row {row} does not match the header")]
     Table { table: String, row: usize },
+    #[error("validation check id `{0}` is used by two checks")]
+    DuplicateCheck(String),
 }
 
 /// How large the study is.
@@ -390,6 +392,13 @@ pub fn run_only(out_dir: &Path, store: &Store, scene_dir: &Path, scale: Scale, o
     };
     for section in SECTIONS {
         section(&mut ctx)?;
+    }
+    // A check is cited by its id (in the summary, the notes, the issues): two
+    // sections must not use the same one.
+    let mut ids: Vec<&str> = ctx.checks.iter().map(|c| c.id.as_str()).collect();
+    ids.sort_unstable();
+    if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+        return Err(Error::DuplicateCheck(w[0].to_string()));
     }
     if let Some(o) = &ctx.only {
         if let Some(bad) = o.iter().find(|n| !ctx.section_names.contains(n)) {
