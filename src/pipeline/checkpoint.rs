@@ -25,6 +25,17 @@
 //! After the stage completes, the runner removes its checkpoint record (the
 //! tables become orphans for `pbfsim gc`) unless the stage saved its final
 //! state as a continuation point ([`Checkpointer::save_last`]).
+//!
+//! Only `pack` opts in so far. For `heat` (not done) the whole state a
+//! resumed run needs, saved right after a frame: the enthalpy per particle
+//! *and* the phase states, both bit-exact (the inversion h → T reads the
+//! previous state); t, the frame index and the run summary (step counts,
+//! smallest and largest step, the initial stability limit); the peaks and
+//! every ledger accumulator; the neck radii and angles of the sintering hook;
+//! the mechanics centres (through the DEM's own checkpoint tables); and the
+//! `thermal_frames` rows already emitted. Recomputed, not saved: the initial
+//! sensible and latent totals and the laser source (a function of t).
+//! Scratch: coefficients, the factorisation and the flux vectors.
 
 use super::canonical;
 use super::error::StoreError;
