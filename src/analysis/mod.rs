@@ -25,6 +25,7 @@ mod study_pack_oos;
 mod study_penetration;
 mod study_sphere;
 mod study_mechanics;
+mod study_necks;
 mod study_sinter;
 mod study_track;
 pub mod svg;

@@ -347,6 +347,7 @@ pub(crate) const SECTIONS: &[SectionFn] = &[
     run_section::<super::study_depth::DepthProfiles>,
     run_section::<super::study_penetration::Penetration>,
     run_section::<super::study_convergence::Convergence>,
+    run_section::<super::study_necks::Necks>,
     run_section::<super::study_heat_bed::BedConductivity>,
     run_section::<super::study_heat_schemes::Schemes>,
     run_section::<super::study_heat_analytic::Analytic>,
