@@ -1,10 +1,15 @@
 //! Section 3f: what the real-modulus optical necks change. `pack` integrates
 //! with a softened Young's modulus E_c, and `absorb` maps each contact's
 //! overlap δ to the real-modulus Hertz disc a = √(R*δ)(E_c/E)^{1/3}
-//! ([`crate::stages::absorb::bed_from`]). This section traces the same beds
+//! ([`crate::stages::absorb::bed_from`]; the Hertz contact radius at the
+//! contact's force, K. L. Johnson, *Contact Mechanics*, Cambridge University
+//! Press, 1985, eq. 4.22, doi:10.1017/CBO9781139171731). This section traces the same beds
 //! a second time with the necks the overlaps would have if they were real,
-//! a = √(R*δ) (the behaviour before the mapping), and reports how R, T, A,
-//! the depth profile and δ_eff move. A sensitivity result, not a validation.
+//! a = √(R*δ), and reports how R, T, A, the depth profile and δ_eff move; on
+//! the deep bed also with the tracer's behaviour before the mapping, the
+//! union of the spheres (the whole overlap interior,
+//! [`Bed::contact_radius_scale`] `= None`). A sensitivity result, not a
+//! validation.
 //!
 //! The counterfactual is built from the stage's own functions, without a
 //! scene key of its own: [`bed_from`] with the real modulus set to the bed's
@@ -64,9 +69,12 @@ pub(crate) struct Deep {
     reproduction_error: f64,
     /// Largest |Σ profile − A| and ledger closure over the direct runs.
     worst_closure: f64,
-    /// Ledgers of (a) and (b) at the independent seed (the same rays: a paired comparison).
+    /// Ledgers of (a), (b) and the union at the independent seed (the same rays: a paired comparison).
     paired_real: Ledger,
     paired_soft: Ledger,
+    paired_union: Ledger,
+    /// Profile of the union (every overlap interior: the tracer before the mapping), independent seed.
+    union: DepthProfile,
     /// Laser wavelength of the bed's optics [m].
     wavelength_m: f64,
 }
@@ -114,10 +122,18 @@ struct Direct {
 }
 
 fn direct(ctx: &Ctx<'_>, run: &SceneRun, trace: &TraceParams, e_real_pa: f64, seed: u64) -> Result<Direct, Error> {
+    direct_with(ctx, run, trace, e_real_pa, seed, false)
+}
+
+/// [`direct`]; with `union`, every point of an overlap is interior (no neck disc).
+fn direct_with(ctx: &Ctx<'_>, run: &SceneRun, trace: &TraceParams, e_real_pa: f64, seed: u64, union: bool) -> Result<Direct, Error> {
     let particles = ctx.runner.output(run, "pack", "particles")?;
     let domain = ctx.runner.output(run, "pack", "domain")?;
     let bulk = ctx.runner.output(run, "optics", "optics_bulk")?;
-    let bed = bed_from(&particles, &domain, e_real_pa).map_err(pipeline::Error::from)?;
+    let mut bed = bed_from(&particles, &domain, e_real_pa).map_err(pipeline::Error::from)?;
+    if union {
+        bed.contact_radius_scale = None;
+    }
     let medium = medium_from(&bulk, trace.scattering).map_err(pipeline::Error::from)?;
     let params = TraceParams { seed, ..trace.clone() };
     let tally = trace_scan(&bed, &medium, &params, &mut |_| {})?;
@@ -245,10 +261,13 @@ impl Section for Necks {
                 reproduction_error = reproduction_error.max((x - y).abs());
             }
         }
-        let worst_closure = [real_same.closure()?, real_reseeded.closure()?, soft.closure()?].into_iter().fold(0.0f64, f64::max);
+        let union = direct_with(ctx, &bed, &trace, e_real, trace.seed + SEED_OFFSET, true)?;
+        let worst_closure = [real_same.closure()?, real_reseeded.closure()?, soft.closure()?, union.closure()?].into_iter().fold(0.0f64, f64::max);
         let deep = Deep {
             paired_real: real_reseeded.ledger()?,
             paired_soft: soft.ledger()?,
+            paired_union: union.ledger()?,
+            union: union.profile(),
             wavelength_m: super::beds::bulk(ctx, &bed, "wavelength_m")?,
             scene: bed.spec.name.clone(),
             real: artifact_p,
@@ -307,10 +326,24 @@ impl Section for Necks {
             ]);
         }
         let p = &d.deep;
-        let mut dt = Table::new(&["depth_top_m", "depth_bottom_m", "absorbed_real_necks", "absorbed_real_necks_reseeded", "absorbed_softened_necks_reseeded"]);
-        let nb = p.real.fraction.len().min(p.soft.fraction.len()).min(p.real_reseeded.fraction.len());
+        let mut dt = Table::new(&[
+            "depth_top_m",
+            "depth_bottom_m",
+            "absorbed_real_necks",
+            "absorbed_real_necks_reseeded",
+            "absorbed_softened_necks_reseeded",
+            "absorbed_union_reseeded",
+        ]);
+        let nb = p.real.fraction.len().min(p.soft.fraction.len()).min(p.real_reseeded.fraction.len()).min(p.union.fraction.len());
         for i in 0..nb {
-            dt.push(vec![p.real.top_m[i].into(), p.real.bottom_m[i].into(), p.real.fraction[i].into(), p.real_reseeded.fraction[i].into(), p.soft.fraction[i].into()]);
+            dt.push(vec![
+                p.real.top_m[i].into(),
+                p.real.bottom_m[i].into(),
+                p.real.fraction[i].into(),
+                p.real_reseeded.fraction[i].into(),
+                p.soft.fraction[i].into(),
+                p.union.fraction[i].into(),
+            ]);
         }
         vec![(RTA_NAME, t), (DEPTH_NAME, dt)]
     }
@@ -334,6 +367,7 @@ impl Section for Necks {
                     Series::new(format!("(a) real-modulus necks a = √(R*δ)(E_c/E)^(1/3), seed {s}"), dens(&p.real), Style::Line),
                     Series::new(format!("(a) real-modulus necks, seed {}", s + SEED_OFFSET), dens(&p.real_reseeded), Style::Dashed),
                     Series::new(format!("(b) softened-overlap necks a = √(R*δ), seed {}", s + SEED_OFFSET), dens(&p.soft), Style::Line),
+                    Series::new(format!("union (whole overlap interior, before the mapping), seed {}", s + SEED_OFFSET), dens(&p.union), Style::Dashed),
                 ],
                 x_range: (x_max_mm > 0.0).then_some((0.0, x_max_mm)),
                 ..Default::default()
@@ -351,7 +385,7 @@ impl Section for Necks {
             "= 0 (bit-identical)",
             p.reproduction_error == 0.0,
         );
-        v.consistency("N2", "energy ledger and depth profile close for the direct runs of the deep bed", format!("{:.1e}", p.worst_closure), "≤ 1e-9", p.worst_closure <= LEDGER_TOL);
+        v.consistency("N2", "energy ledger and depth profile close for the direct runs of the deep bed (4 runs)", format!("{:.1e}", p.worst_closure), "≤ 1e-9", p.worst_closure <= LEDGER_TOL);
         let (fig, rta, dtab) = (figure_path(DEPTH_NAME), table_path(RTA_NAME), table_path(DEPTH_NAME));
         let (sa, sb) = (p.real_necks, p.soft_necks);
         let s = &mut v.text;
@@ -409,12 +443,14 @@ impl Section for Necks {
         let (ea, da) = depths(&p.real);
         let (ea2, da2) = depths(&p.real_reseeded);
         let (eb, db) = depths(&p.soft);
+        let (eu, du) = depths(&p.union);
         s.push_str(&format!(
             "\n| deep bed `{}` | contacts | mean neck radius [µm] | neck area / grain surface | δ_eff = z(1−1/e) [µm] | decay z(1−e⁻²) − z(1−e⁻¹) [µm] |\n\
              |---|---|---|---|---|---|\n\
              | (a) real necks, seed {} | {} | {:.3} | {:.2e} | {:.2} | {:.2} |\n\
              | (a) real necks, seed {} | {} | {:.3} | {:.2e} | {:.2} | {:.2} |\n\
-             | (b) softened-overlap necks, seed {} | {} | {:.3} | {:.2e} | {:.2} | {:.2} |\n\n",
+             | (b) softened-overlap necks, seed {} | {} | {:.3} | {:.2e} | {:.2} | {:.2} |\n\
+             | union (whole overlap interior), seed {} | {} | – | – | {:.2} | {:.2} |\n\n",
             p.scene,
             d.seed,
             sa.contacts,
@@ -433,7 +469,11 @@ impl Section for Necks {
             sb.mean_radius_m * 1e6,
             sb.surface_fraction,
             eb * 1e6,
-            db * 1e6
+            db * 1e6,
+            d.seed + SEED_OFFSET,
+            sb.contacts,
+            eu * 1e6,
+            du * 1e6
         ));
         let n_sig = d.layers.iter().filter(|l| {
             let (a, b) = (&l.real, &l.soft);
@@ -443,7 +483,7 @@ impl Section for Necks {
         let deep_l = d.layers.last().map(|l| (l.real, l.soft));
         let (dr, ds) = deep_l.unwrap_or((nan_ledger(), nan_ledger()));
         let bound = |x: f64, xs: f64, y: f64, ys: f64| (y - x).abs() + super::beds::Z_MAX * xs.hypot(ys);
-        let (pa, pb) = (&p.paired_real, &p.paired_soft);
+        let (pa, pb, pu) = (&p.paired_real, &p.paired_soft, &p.paired_union);
         s.push_str(&format!(
             "**What moved.** Shrinking the necks from the softened-overlap radius to the real-modulus radius \
              ({:.3} → {:.3} µm mean over the deep bed's {} contacts, neck area {:.2e} → {:.2e} of the grain surface) \
@@ -451,8 +491,10 @@ impl Section for Necks {
              {}-particle layer). For the deep bed (the headline numbers of 3b and 3c), going from (b) to (a) A moves by \
              {:+.4} (z = {:+.1}; |ΔA| ≤ {:.4} at 3σ), R by {:+.4} (z = {:+.1}; |ΔR| ≤ {:.4}), T by {:+.1e}, and δ_eff \
              by {:+.2} µm ({:.2} → {:.2} µm; two seeds of (a) differ by {:.2} µm, the depth bins are {:.1} µm wide). \
-             Traced with the same rays (seed {}, a paired comparison whose noise largely cancels), (b) → (a) moves A by \
-             {:+.1e}, R by {:+.1e}, T by {:+.1e} and δ_eff by {:+.3} µm. The optical necks cover so little of the grain \
+             Traced with the same rays (seed {}, a paired comparison in which most of the noise cancels; its own standard error is not estimated), (b) → (a) moves A by \
+             {:+.1e}, R by {:+.1e}, T by {:+.1e} and δ_eff by {:+.3} µm. Against the tracer before the mapping, \
+             the union of the spheres (the whole overlap lens interior), the same rays give A {:+.1e}, R {:+.1e}, \
+             T {:+.1e} and δ_eff {:+.3} µm (union → (a)). The optical necks cover so little of the grain \
              surface either way that light crossing from grain to grain without a Fresnel interface is a minor path; {} \
              Both neck radii are far below the laser wavelength, {:.1} µm, where the geometric-optics picture of a neck \
              as a transmitting disc is itself an approximation of the tracer's model; the result says that within that \
@@ -483,6 +525,10 @@ impl Section for Necks {
             pa.r - pb.r,
             pa.t - pb.t,
             (ea2 - eb) * 1e6,
+            pa.a - pu.a,
+            pa.r - pu.r,
+            pa.t - pu.t,
+            (ea2 - eu) * 1e6,
             if n_sig == 0 {
                 "within the Monte Carlo noise of these runs the correction leaves R, T, A and the depth profile unchanged, and the 3σ bounds above are what it can at most have done."
             } else {
