@@ -20,7 +20,7 @@ use pbfsim::sinter::{
 };
 use pbfsim::stages::heat::{HeatConfig, HeatParams};
 use pbfsim::thermal::{
-    Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, Frame, LaserSource, NetworkParams, Particle, PhaseState, RunParams, Scheme, StepHook,
+    Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, Frame, LaserSource, NetworkParams, Particle, PhaseState, RunParams, StepHook,
     SurfaceLosses, ThermalBed, ThermalMaterial, ThermalSystem, run_with_hook,
 };
 mod support;
@@ -52,16 +52,7 @@ fn system(centres: &[[f64; 3]], bottom: Bottom) -> ThermalSystem {
 }
 
 fn run_params(end_time_s: f64, output_interval_s: f64) -> RunParams {
-    RunParams {
-        scheme: Scheme::Explicit,
-        end_time_s,
-        output_interval_s,
-        safety: 0.5,
-        implicit_step_factor: 1.0,
-        time_step_s: None,
-        reference_temperature_k: 443.15,
-        max_steps: 10_000_000,
-    }
+    support::explicit_run(end_time_s, output_interval_s)
 }
 
 struct Out {

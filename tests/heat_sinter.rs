@@ -6,12 +6,14 @@
 //! isolated molten particle, η = 1e12 and 1e2 Pa s, crystallisation in the
 //! middle of growth), and the hook's neutrality when nothing sinters.
 
+mod support;
+
 use pbfsim::pipeline::Material;
 use pbfsim::sinter::doublet::{DoubletViscosity, run_doublet};
 use pbfsim::sinter::{BedSintering, ConstantViscosity, NeckRow, Pokluda, SinterParams, Sinterer, SurfaceTension};
 use pbfsim::stages::heat::{HeatConfig, HeatParams};
 use pbfsim::thermal::{
-    Bottom, ContactConduction, ContactRadiusModel, ConductanceLaw, Frame, LaserSource, NetworkParams, PhaseState, RunParams, Scheme, SurfaceLosses,
+    Bottom, ContactConduction, ContactRadiusModel, ConductanceLaw, Frame, LaserSource, NetworkParams, PhaseState, RunParams, SurfaceLosses,
     StepHook, ThermalBed, ThermalMaterial, ThermalSystem, Particle, run, run_with_hook,
 };
 
@@ -47,16 +49,7 @@ fn sinterer(eta: f64) -> Sinterer<Pokluda, ConstantViscosity> {
 }
 
 fn run_params(end_time_s: f64, output_interval_s: f64) -> RunParams {
-    RunParams {
-        scheme: Scheme::Explicit,
-        end_time_s,
-        output_interval_s,
-        safety: 0.5,
-        implicit_step_factor: 1.0,
-        time_step_s: None,
-        reference_temperature_k: 443.15,
-        max_steps: 10_000_000,
-    }
+    support::explicit_run(end_time_s, output_interval_s)
 }
 
 struct Out {

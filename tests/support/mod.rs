@@ -65,6 +65,22 @@ pub fn small_scene(targets: &[&str]) -> String {
     SmallScene { stages: targets, material_extra: "", particle_count: 200, tail: "" }.text()
 }
 
+/// Explicit integration at safety 0.5 from the preheat reference (443.15 K)
+/// to `end_time_s`, frames every `output_interval_s`: the library-level heat
+/// tests' run.
+pub fn explicit_run(end_time_s: f64, output_interval_s: f64) -> pbfsim::thermal::RunParams {
+    pbfsim::thermal::RunParams {
+        scheme: pbfsim::thermal::Scheme::Explicit,
+        end_time_s,
+        output_interval_s,
+        safety: 0.5,
+        implicit_step_factor: 1.0,
+        time_step_s: None,
+        reference_temperature_k: 443.15,
+        max_steps: 10_000_000,
+    }
+}
+
 /// The heat stage's default `effects`, as a scene spells them (to append one).
 pub const DEFAULT_HEAT_EFFECTS: &str = r#""contact_conduction", "gas_conduction", "radiation_loss", "convection_loss", "phase_change""#;
 
