@@ -13,7 +13,7 @@
 //! tolerance; far particles stay put in a heated scene; threads 1 vs 2
 //! bit-identical.
 
-use pbfsim::geometry::{PeriodicBox, Vec3};
+use pbfsim::geometry::Vec3;
 use pbfsim::pipeline::Material;
 use pbfsim::sinter::{
     BedSintering, ConstantViscosity, Mechanics, MechanicsParams, NeckLaw, Pokluda, SinterParams, Sinterer, SinteringMechanics, SurfaceTension, doublet_volume_m3,
@@ -69,16 +69,7 @@ struct Out {
 fn mech_run(sys: &ThermalSystem, eta: f64, initial: &[PhaseState], end_s: f64, dt_out_s: f64, params: MechanicsParams) -> Result<Out, String> {
     let sp = SinterParams { melt_fraction_threshold: 0.5, surface_tension: SurfaceTension::constant(GAMMA).unwrap() };
     let bs = BedSintering::new(Sinterer::new(Pokluda, ConstantViscosity { viscosity_pa_s: eta }, sp), sys);
-    let ps = &sys.bed.particles;
-    let mech = Mechanics::with_params(
-        params,
-        ps.iter().map(|p| p.id).collect(),
-        ps.iter().map(|p| Vec3::from_array(p.center_m)).collect(),
-        ps.iter().map(|p| p.radius_m).collect(),
-        PeriodicBox::new(BOX, BOX),
-        &bs.contacts,
-    )
-    .map_err(|e| e.to_string())?;
+    let mech = Mechanics::for_bed(params, &sys.bed, &bs.contacts).map_err(|e| e.to_string())?;
     let mut hook = SinteringMechanics::new(bs, Some(mech));
     let (mut times_s, mut states) = (Vec::new(), Vec::new());
     let mut theta = Vec::new();

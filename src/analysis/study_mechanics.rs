@@ -19,7 +19,7 @@
 use super::csv::Table;
 use super::svg::{Plot, Series, Style};
 use super::validate::{Ctx, Error, Section, Verdict, figure_path, table_path};
-use crate::geometry::{PeriodicBox, Vec3};
+use crate::geometry::Vec3;
 use crate::sinter::{BedSintering, ConstantViscosity, Mechanics, MechanicsParams, NeckLaw, Pokluda, SinterParams, Sinterer, SinteringMechanics, SurfaceTension};
 use crate::thermal::{
     Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, LaserSource, NetworkParams, Particle, PhaseState, RunParams, Scheme, StepHook, SurfaceLosses,
@@ -103,16 +103,7 @@ fn run(centres: &[[f64; 3]], initial: &[PhaseState], end_s: f64, params: Mechani
     let sys = system(centres, material)?;
     let sp = SinterParams { melt_fraction_threshold: 0.5, surface_tension: SurfaceTension::Constant { surface_tension_n_per_m: GAMMA } };
     let bs = BedSintering::new(Sinterer::new(Pokluda, ConstantViscosity { viscosity_pa_s: ETA }, sp), &sys);
-    let ps = &sys.bed.particles;
-    let mech = Mechanics::with_params(
-        params,
-        ps.iter().map(|p| p.id).collect(),
-        ps.iter().map(|p| Vec3::from_array(p.center_m)).collect(),
-        ps.iter().map(|p| p.radius_m).collect(),
-        PeriodicBox::new(BOX, BOX),
-        &bs.contacts,
-    )
-    .map_err(|e| Error::Scene(e.to_string()))?;
+    let mech = Mechanics::for_bed(params, &sys.bed, &bs.contacts).map_err(|e| Error::Scene(e.to_string()))?;
     let mut hook = SinteringMechanics::new(bs, Some(mech));
     let rp = RunParams {
         scheme: Scheme::Explicit,

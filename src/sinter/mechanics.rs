@@ -107,7 +107,7 @@ use super::viscosity::ViscosityLaw;
 use crate::thermal::{StepHook, StepView};
 use crate::dem::contact::{HertzNormal, NormalLaw};
 use crate::geometry::{Bed, ContactPairs, PeriodicBox, Vec3};
-use crate::thermal::ThermalError;
+use crate::thermal::{ThermalBed, ThermalError};
 use std::collections::BTreeMap;
 
 /// Parameters of the mechanics (plain data; defaults in `Default`).
@@ -296,6 +296,21 @@ impl Mechanics<InverseMass, StokesFall, PositionCoulomb> {
         let fall = StokesFall { gas_viscosity_pa_s: params.gas_viscosity_pa_s };
         let friction = PositionCoulomb { sliding_friction: params.sliding_friction };
         Self::new(params, InverseMass, fall, friction, ids, centres_m, radii_m, periodic, necks)
+    }
+
+    /// The default laws for `params` on a thermal bed (its particles and its
+    /// periodic box) whose neck contacts are `necks`.
+    pub fn for_bed(params: MechanicsParams, bed: &ThermalBed, necks: &[BedContact]) -> Result<Self, ThermalError> {
+        let ps = &bed.particles;
+        let [bx, by] = bed.box_m;
+        Self::with_params(
+            params,
+            ps.iter().map(|q| q.id).collect(),
+            ps.iter().map(|q| Vec3::from_array(q.center_m)).collect(),
+            ps.iter().map(|q| q.radius_m).collect(),
+            PeriodicBox::new(bx, by),
+            necks,
+        )
     }
 }
 

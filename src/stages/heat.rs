@@ -46,7 +46,7 @@
 //! onset, naming the particle.
 
 use super::slots::{ABSORB_SUMMARY, ABSORPTION_MAP, DENSIFICATION, DOMAIN, ENERGY_LEDGER, NECKS, PARTICLES, PARTICLE_POSITIONS, PEAK_TEMPERATURE, THERMAL_FRAMES};
-use crate::geometry::{PeriodicBox, Vec3};
+use crate::geometry::Vec3;
 use crate::sinter::{
     ArrheniusViscosity, BedSintering, ConstantViscosity, Mechanics, MechanicsParams, MechanicsSummary, NeckRow, Pokluda, SinterParams, Sinterer, SinteringMechanics,
     SurfaceTension, ViscosityLaw, region_solid_fraction,
@@ -690,18 +690,7 @@ impl Sintering {
             };
             let bed = BedSintering::new(Sinterer::new(Pokluda, v, params), sys);
             let mechanics = match mech {
-                Some(p) => {
-                    let ps = &sys.bed.particles;
-                    let [bx, by] = sys.bed.box_m;
-                    Some(Mechanics::with_params(
-                        p.clone(),
-                        ps.iter().map(|q| q.id).collect(),
-                        ps.iter().map(|q| Vec3::from_array(q.center_m)).collect(),
-                        ps.iter().map(|q| q.radius_m).collect(),
-                        PeriodicBox::new(bx, by),
-                        &bed.contacts,
-                    )?)
-                }
+                Some(p) => Some(Mechanics::for_bed(p.clone(), &sys.bed, &bed.contacts)?),
                 None => None,
             };
             Ok(SinteringMechanics::new(bed, mechanics))
