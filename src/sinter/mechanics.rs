@@ -58,8 +58,11 @@
 //!    has no contact left falls at the Stokes speed in the gas,
 //!    v = 2ρgR²/(9μ_g) (G. G. Stokes, "On the effect of the internal friction of
 //!    fluids on the motion of pendulums", *Trans. Camb. Philos. Soc.* 9 (1851)
-//!    8–106), by at most `max_fall_over_radius` radii per step (so it cannot
-//!    pass through a partner between two steps), until it touches.
+//!    8–106), by at most `max_fall_over_radius` radii per update, and stops
+//!    where its surface first touches the floor or another particle (the
+//!    exact drop to first contact straight down, tested against every
+//!    particle), so where it lands does not depend on how the fall is divided
+//!    into updates.
 //! 4. *Resolution.* The constraints are projected one after the other
 //!    (projected Gauss–Seidel: necks, then pairs, then the floor, each in a
 //!    fixed order; sweeps alternate forward and backward), a correction split
@@ -71,8 +74,11 @@
 //!    (M. Müller, B. Heidelberger, M. Hennix & J. Ratcliff, "Position based
 //!    dynamics", *J. Vis. Commun. Image Represent.* 18 (2007) 109–118,
 //!    doi:10.1016/j.jvcir.2007.01.005), until no particle moves by more than
-//!    `tolerance_m` over a sweep or `max_sweeps` is reached (the residual and
-//!    the largest neck-distance error are reported). After the first sweep
+//!    `tolerance_m` over a sweep or over a forward-and-backward pair of
+//!    sweeps (constraints that cannot all hold at once leave the alternating
+//!    sweeps on a cycle of period two, whose pairs converge while each sweep
+//!    keeps moving by the cycle's amplitude), or `max_sweeps` is reached (the
+//!    residual and the largest neck-distance error are reported). After the first sweep
 //!    only the constraints of particles that moved are visited. Everything is sequential and in a fixed order: the result does
 //!    not depend on the number of threads.
 //!
@@ -309,9 +315,10 @@ struct PairLink {
 pub struct MechanicsSummary {
     pub steps: u64,
     pub sweeps: u64,
-    /// Updates that stopped at `max_sweeps` above the tolerance.
+    /// Updates that stopped at `max_sweeps` with the residual above the tolerance.
     pub unconverged_steps: u64,
-    /// Largest net move of a particle in the last sweep of any update [m].
+    /// Largest net move of a particle over the last sweep, or over the last
+    /// forward-and-backward pair of sweeps when that is smaller, of any update [m].
     pub largest_residual_m: f64,
     /// Largest |d − d*| of a neck after any update [m].
     pub largest_neck_error_m: f64,
@@ -610,6 +617,58 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
         held
     }
 
+    /// How far particle `i` falls straight down, at most `want_m`, before
+    /// its surface touches the floor or another particle (module doc, item
+    /// 3): the smallest h ≥ 0 with |s − h ẑ| = m over the particles j below
+    /// it, s = x_i − x_j (minimum image) and m the distance the pair's
+    /// constraint keeps (an ungrown neck's rest distance, else R_i + R_j less
+    /// the pair's overlap in the initial bed): h = s_z − √(m² − s_x² − s_y²)
+    /// where s_x² + s_y² < m². Every particle is tested (falling particles
+    /// are few), not only the candidate pairs, so no fall passes a partner
+    /// whatever its length. The fall stops at first contact, so where a
+    /// particle lands does not depend on how its fall was divided into
+    /// updates (before, it fell the whole step into its partner and the
+    /// projection pushed it out along the contact normal, a sideways slide
+    /// whose length grew with the step).
+    fn drop_to_contact_m(&self, i: usize, want_m: f64) -> f64 {
+        let mut h = want_m.min(self.position_m[i].z - self.floor_min_z[i]).max(0.0);
+        let xi = self.position_m[i];
+        for j in 0..self.ids.len() {
+            if j == i || h <= 0.0 {
+                continue;
+            }
+            let s = self.periodic.separation(xi, self.position_m[j]);
+            if s.z <= 0.0 {
+                continue;
+            }
+            let sum = self.radii_m[i] + self.radii_m[j];
+            let lateral = s.x * s.x + s.y * s.y;
+            // A quick bound before the neck and overlap look-ups: m ≤ R_i + R_j.
+            if lateral >= sum * sum || s.z - h > sum {
+                continue;
+            }
+            let m = self.contact_distance_m(i, j);
+            if lateral >= m * m {
+                continue;
+            }
+            let hit = s.z - (m * m - lateral).sqrt();
+            h = h.min(hit.max(0.0));
+        }
+        h
+    }
+
+    /// The centre distance the constraint of (i, j) keeps when they touch:
+    /// the rest distance of their neck (ungrown) or R_i + R_j less their
+    /// overlap in the initial bed.
+    fn contact_distance_m(&self, i: usize, j: usize) -> f64 {
+        if let Some(l) = self.necks.iter().find(|l| (l.i == i && l.j == j) || (l.i == j && l.j == i)) {
+            return l.rest_m;
+        }
+        let (a, b) = (self.ids[i].min(self.ids[j]), self.ids[i].max(self.ids[j]));
+        let rest = self.rest_overlap.get(&(a, b)).or_else(|| self.rest_overlap.get(&(b, a))).copied().unwrap_or(0.0);
+        self.radii_m[i] + self.radii_m[j] - rest
+    }
+
     /// Projects `d_ij` to `target` (bilateral) or to at least `target`
     /// (unilateral, with friction); returns |correction|.
     fn project(&mut self, i: usize, j: usize, target: f64, bilateral: bool, time_s: f64) -> Result<f64, ThermalError> {
@@ -680,15 +739,32 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
             return Err(bed_error(format!("mechanics: {} neck approaches for {} necks", approach_m.len(), self.necks.len())));
         }
         self.step_start.copy_from_slice(&self.position_m);
+        for (k, l) in self.necks.iter().enumerate() {
+            if approach_m[k].is_some() {
+                self.sintered[l.i] = true;
+                self.sintered[l.j] = true;
+            }
+        }
         let p = &self.params;
         let g = p.gravity_m_per_s2;
         if g > 0.0 {
             let held = self.supported(approach_m);
+            // In ascending order, each against the positions so far (a
+            // particle that landed is an obstacle to the ones after it).
             for i in 0..self.ids.len() {
                 if !held[i] {
                     let r = self.radii_m[i];
                     let v = self.fall.speed_m_per_s(r, p.density_kg_per_m3, g);
-                    self.position_m[i].z -= (v * dt_s).min(p.max_fall_over_radius * r);
+                    let want = (v * dt_s).min(p.max_fall_over_radius * r);
+                    let drop = self.drop_to_contact_m(i, want);
+                    // On the floor exactly when the floor stops the fall.
+                    let floor = self.floor_min_z[i];
+                    if drop >= self.position_m[i].z - floor { self.position_m[i].z = floor } else { self.position_m[i].z -= drop }
+                    tracing::trace!(
+                        "mechanics {time_s:.9e} s: particle {} has no contact and falls {drop:e} m of {want:e} m, {:e} m from its initial position",
+                        self.ids[i],
+                        (self.step_start[i] - self.reference_m[i]).norm()
+                    );
                 }
             }
         }
@@ -700,12 +776,6 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
                 Some(a) => (l.i, l.j, (l.rest_m - a).max(0.0), true),
                 None => (l.i, l.j, l.rest_m, false),
             });
-        }
-        for (k, l) in self.necks.iter().enumerate() {
-            if approach_m[k].is_some() {
-                self.sintered[l.i] = true;
-                self.sintered[l.j] = true;
-            }
         }
         // Mobility: a sintering particle moves; a particle that does not
         // sinter is part of the cold skeleton, immobile while it touches the
@@ -755,9 +825,7 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
         // particles that the sweep before moved by more than the tolerance
         // (net over the sweep), in ascending constraint order, alternately
         // forward and backward. The net move of a sweep, not its single
-        // corrections, decides convergence: pairwise necks of a closed ring
-        // need not be compatible, and Gauss–Seidel then converges to the
-        // fixed point of its sweep, where the corrections cancel.
+        // corrections, decides convergence (below).
         let tol = self.params.tolerance_m;
         let mut active: Vec<usize> = (0..cons.len()).collect();
         let mut floors: Vec<usize> = (0..n).collect();
@@ -767,28 +835,55 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
         let mut residual = 0.0;
         let max_sweeps = self.params.max_sweeps.max(1);
         let mut sweeps = 0;
+        // Convergence: the forward and the backward sweep of a pair are the
+        // two halves of a symmetric Gauss–Seidel iteration. Constraints that
+        // cannot all hold at once (pairwise necks of a closed ring, a neck
+        // against a rigid contact, the friction of a contact) leave
+        // Gauss–Seidel with alternating sweeps on a cycle of period two: the
+        // backward sweep undoes what the forward one did, the net move of
+        // one sweep stays at the cycle's amplitude for ever (on the laser
+        // track of `pbfsim validate` a constant 1e-12 m over thousands of
+        // sweeps, the move over two sweeps exactly zero) and the net move of
+        // one sweep can never fall below a tolerance smaller than that
+        // amplitude. An update has converged when the net move of every
+        // particle over the last sweep, or over the last forward-and-backward
+        // pair of sweeps (the fixed point of the symmetric iteration), is
+        // within the tolerance.
+        let mut pair_stamp = vec![u32::MAX; n];
+        let mut pair_before = vec![Vec3::ZERO; n];
+        let mut pair_touched: Vec<usize> = Vec::new();
+        // The net move of the last sweep (a cycle's amplitude once the pairs have converged).
+        let mut cycle = 0.0_f64;
         for sweep in 0..max_sweeps {
             let forward = sweep % 2 == 0;
+            let pair = sweep / 2;
+            if forward {
+                pair_touched.clear();
+            }
             touched.clear();
             let m = active.len();
+            let mut mark = |p: usize, pos: Vec3, touched: &mut Vec<usize>, before: &mut Vec<Vec3>| {
+                if stamp[p] != sweep {
+                    stamp[p] = sweep;
+                    before[p] = pos;
+                    touched.push(p);
+                }
+                if pair_stamp[p] != pair {
+                    pair_stamp[p] = pair;
+                    pair_before[p] = pos;
+                    pair_touched.push(p);
+                }
+            };
             for q in 0..m {
                 let k = active[if forward { q } else { m - 1 - q }];
                 let (i, j, target, bilateral) = cons[k];
                 for p in [i, j] {
-                    if stamp[p] != sweep {
-                        stamp[p] = sweep;
-                        before[p] = self.position_m[p];
-                        touched.push(p);
-                    }
+                    mark(p, self.position_m[p], &mut touched, &mut before);
                 }
                 self.project(i, j, target, bilateral, time_s)?;
             }
             for &i in &floors {
-                if stamp[i] != sweep {
-                    stamp[i] = sweep;
-                    before[i] = self.position_m[i];
-                    touched.push(i);
-                }
+                mark(i, self.position_m[i], &mut touched, &mut before);
                 self.project_floor(i);
             }
             sweeps += 1;
@@ -805,11 +900,19 @@ impl<M: Mobility, F: FreeFall, C: ContactFriction> Mechanics<M, F, C> {
                 }
             }
             residual = worst;
-            if worst <= tol {
+            if !forward {
+                let over_pair = pair_touched.iter().map(|&p| (self.position_m[p] - pair_before[p]).norm()).fold(0.0, f64::max);
+                cycle = worst;
+                residual = worst.min(over_pair);
+            }
+            if residual <= tol {
                 break;
             }
             active.sort_unstable();
             active.dedup();
+        }
+        if residual > tol {
+            tracing::trace!("mechanics at {time_s:e} s: {sweeps} sweeps without convergence, residual {residual:e} m, net move of the last sweep {cycle:e} m, {} constraints", cons.len());
         }
         self.summary.steps += 1;
         self.summary.sweeps += sweeps as u64;
@@ -1201,6 +1304,7 @@ impl<L: NeckLaw, V: ViscosityLaw> SinteringMechanics<L, V> {
             let law = &self.sintering.sinterer.law;
             let theta_c = law.advance(0.0, dtau);
             let theta_1 = if last { theta_c } else { law.advance(theta_c, self.increment(step, &c, s, 1.0)?) };
+            tracing::trace!("mechanics {tj:.9e} s: neck formed between particles {} and {} (contact at {t_c:.9e} s)", c.id_i, c.id_j);
             if let Some(m) = self.mechanics.as_mut() {
                 m.add_neck_at(i, j, sigma.min(d_prev));
             }
@@ -1403,6 +1507,58 @@ mod tests {
         let z = m.position_m[0].z;
         m.step(1.0, 1e-3, &[]).unwrap();
         assert_eq!(m.position_m[0].z, z);
+    }
+
+    /// A particle knocked off its rest falls onto a partner resting on the
+    /// floor and lands where the two first touch: partner at lateral offset
+    /// 30 µm, centre distance at contact 2R = 50 µm, so the faller's centre
+    /// stops 40 µm above the partner's (a 3-4-5 triangle), z = 25 + 40 =
+    /// 65 µm, and its x does not change — whatever the update spacing (0.1 R
+    /// per update at 1e-3 s, 0.57 µm at 1e-5 s). It fails if the fall
+    /// overshoots into the partner and the projection pushes it out sideways.
+    #[test]
+    fn a_falling_particle_lands_where_it_first_touches_whatever_the_update() {
+        for dt in [1e-3, 1e-5] {
+            let mut m = mech(&[[4e-4, 5e-4, 85e-6], [4.3e-4, 5e-4, 25e-6]], &[], MechanicsParams::default());
+            m.position_m[0].z -= 1e-8;
+            let mut steps = 0;
+            while steps < 100_000 {
+                let z = m.position_m[0].z;
+                m.step(steps as f64 * dt, dt, &[]).unwrap();
+                steps += 1;
+                if m.position_m[0].z == z {
+                    break;
+                }
+            }
+            let p = m.position_m[0];
+            assert!((p.z - 65e-6).abs() < 1e-14, "dt {dt}: landed at z = {:e}", p.z);
+            assert!(p.x == 4e-4 && p.y == 5e-4, "dt {dt}: slid to {:?}", p.to_array());
+            assert_eq!(m.position_m[1], Vec3::new(4.3e-4, 5e-4, 25e-6));
+        }
+    }
+
+    /// A closed ring of incompatible necks: three collinear particles 2R
+    /// apart whose neighbouring necks each ask an approach of e/2 = 2 µm
+    /// while the neck of the outer pair keeps its 4R. Gauss–Seidel with
+    /// alternating sweeps ends on a cycle of period two; by hand, at the end
+    /// of a backward sweep (its last projection is neck 0-1) with the misfit
+    /// V of neck 1-2, the forward sweep gives u₀₁ = V/4 + e/2, v₁₂ = e/2 − V/4
+    /// and the backward one v₁₂ = V/16 + 3e/8, so V = 2e/5 = 1.6 µm: d₀₁ = 48 µm,
+    /// d₁₂ = 49.6 µm, and each single sweep moves a particle by 1.6 µm for
+    /// ever. The update must converge there (on the pair of sweeps) at a
+    /// 1e-12 m tolerance; it fails if convergence is again asked of a single
+    /// sweep.
+    #[test]
+    fn an_incompatible_ring_converges_to_the_fixed_point_of_the_sweep_pair() {
+        let p = MechanicsParams { gravity_m_per_s2: 0.0, tolerance_m: 1e-12, max_sweeps: 1000, ..MechanicsParams::default() };
+        let mut m = mech(&[[4e-4, 5e-4, 1e-4], [4.5e-4, 5e-4, 1e-4], [5e-4, 5e-4, 1e-4]], &[contact(0, 1), contact(1, 2), contact(0, 2)], p);
+        m.update(1e-3, 1e-3, &[Some(2e-6), Some(2e-6), Some(0.0)]).unwrap();
+        assert_eq!(m.summary.unconverged_steps, 0, "{:?}", m.summary);
+        assert!(m.summary.sweeps < 100, "{:?}", m.summary);
+        let (d01, d12) = (m.distance_m(0, 1), m.distance_m(1, 2));
+        assert!((d01 - 48e-6).abs() < 1e-11, "{d01:e}");
+        assert!((d12 - 49.6e-6).abs() < 1e-11, "{d12:e}");
+        assert!(m.summary.largest_residual_m <= 1e-12);
     }
 
     /// The schedule by hand: interval 1e-3 s, approach tolerance 1e-7 m. A

@@ -1245,7 +1245,13 @@ impl Stage for Heat {
     /// moment of contact with the contact distance as its rest distance
     /// (formation was quantised by the interval: 45 % neck-radius error on
     /// the laser track at the default interval).
-    const VERSION: u32 = 5;
+    /// 6: with `mechanics`, a particle without contact falls only until it
+    /// first touches (it fell a whole update into its partner and slid out
+    /// sideways, a 1.2 µm position error on the laser track that no schedule
+    /// removed), and a settling update converges on a forward-and-backward
+    /// pair of sweeps (incompatible constraints kept single sweeps cycling
+    /// at the cap).
+    const VERSION: u32 = 6;
     type Config = HeatConfig;
 
     fn inputs() -> &'static [Slot] {
