@@ -1621,7 +1621,7 @@ fn cost_summary(rows: &[Measurement], quick: bool, out: &Path) -> Result<String,
 /// per position) at several particle counts, the box grown to keep the
 /// areal density, every stage timed in one child.
 pub fn scaling_cases(quick: bool) -> Vec<Case> {
-    let counts: &[f64] = if quick { &[1000.0, 2000.0] } else { &[1000.0, 2000.0, 5000.0, 10000.0] };
+    let counts: &[f64] = if quick { &[1000.0, 2000.0] } else { &[1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0] };
     counts.iter().map(|&n| case("scaling", &format!("n_{n}"), 2, &[("particles", n)])).collect()
 }
 
@@ -1660,9 +1660,10 @@ fn run_scaling_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
     for k in 1..=names.len() {
         let mut scene = Scene::load(&path, &crate::stages::registry())?;
         scene.plan.truncate(k);
-        let t0 = std::time::Instant::now();
+        let (t0, cpu0) = (std::time::Instant::now(), process_cpu_seconds());
         run_scene(&scene, &st, Mode::Run, &Progress::hidden())?;
         extra.insert(format!("{}_s", names[k - 1]), t0.elapsed().as_secs_f64());
+        extra.insert(format!("{}_cpu", names[k - 1]), process_cpu_seconds() - cpu0);
     }
     let seconds = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
@@ -1670,46 +1671,78 @@ fn run_scaling_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
     Ok(Measurement { case: c.clone(), work: n, work_unit: "particles".into(), seconds, peak_rss_bytes: peak_rss_bytes(), extra })
 }
 
-/// The scaling section: seconds per stage against particle count, with the
-/// least-squares exponent of t ∝ N^b per stage.
+/// The scaling section: wall and CPU seconds per stage against particle
+/// count, with the least-squares exponent of t ∝ N^b per stage.
 fn scaling_summary(rows: &[Measurement], out: &Path) -> Result<String, Error> {
-    let mut stages: Vec<String> = rows.iter().flat_map(|m| m.extra.keys().filter(|k| k.ends_with("_s")).cloned()).collect();
+    let mut stages: Vec<String> = rows.iter().flat_map(|m| m.extra.keys().filter_map(|k| k.strip_suffix("_s").map(str::to_owned))).collect();
     stages.sort();
     stages.dedup();
     let mut csv = String::from("particles");
-    let mut md = String::from(
-        "\nThe default scene (`stages/example.toml`; 20 000 rays per position, the box grown with N to keep the areal density, the scan \
-         line centred) at each particle count, 2 threads, all stages in one child process with a fresh store; each stage timed as one \
-         more pipeline call (the ones before are cache hits). Counts stop at 10 000 (not 50 000) because the 2 cores are shared \
-         while others build. Timings make bytes irreproducible, hence here and not in VALIDATION.md.\n\n| particles |",
-    );
     for s in &stages {
-        csv.push_str(&format!(",{s}"));
-        md.push_str(&format!(" {} [s] |", s.trim_end_matches("_s")));
+        csv.push_str(&format!(",{s}_wall_s,{s}_cpu_s"));
     }
     csv.push('\n');
+    for m in rows {
+        csv.push_str(&format!("{}", m.work));
+        for s in &stages {
+            let (w, c) = (m.extra.get(&format!("{s}_s")), m.extra.get(&format!("{s}_cpu")));
+            csv.push_str(&format!(",{:.4},{:.2}", w.copied().unwrap_or(f64::NAN), c.copied().unwrap_or(f64::NAN)));
+        }
+        csv.push('\n');
+    }
+    let counts: Vec<String> = rows.iter().map(|m| format!("{}", m.work)).collect();
+    let mut md = format!(
+        "\nThe default scene (`stages/example.toml`; 20 000 rays per position, the box grown with N to keep the areal density, the scan \
+         line centred) at N = {} particles, 2 threads, all stages in one child process with a fresh store; each stage timed as one \
+         more pipeline call (the ones before are cache hits). Wall seconds, and in brackets the process's CPU seconds (user + system \
+         of all threads, from /proc/self/stat at USER_HZ = 100, the Linux ABI's fixed tick), which the load of other jobs disturbs \
+         less than the wall time. Timings make bytes irreproducible, hence here and not in VALIDATION.md. Load average (1, 5, 15 \
+         min) when the suite finished: {}.\n\n| particles |",
+        counts.join(", "),
+        load_average()
+    );
+    for s in &stages {
+        md.push_str(&format!(" {s} [s] |"));
+    }
     md.push_str("\n|---|");
     md.push_str(&"---|".repeat(stages.len()));
     md.push('\n');
     for m in rows {
-        csv.push_str(&format!("{}", m.work));
         md.push_str(&format!("| {} |", m.work));
         for s in &stages {
-            let v = m.extra.get(s).copied().unwrap_or(f64::NAN);
-            csv.push_str(&format!(",{v:.4}"));
-            md.push_str(&format!(" {v:.2} |"));
+            let w = m.extra.get(&format!("{s}_s")).copied().unwrap_or(f64::NAN);
+            match m.extra.get(&format!("{s}_cpu")) {
+                Some(c) => md.push_str(&format!(" {w:.2} ({c:.2}) |")),
+                None => md.push_str(&format!(" {w:.2} |")),
+            }
         }
-        csv.push('\n');
         md.push('\n');
     }
-    md.push_str("| fitted exponent b (t ∝ N^b) |");
-    for s in &stages {
-        let pts: Vec<(f64, f64)> = rows.iter().filter_map(|m| m.extra.get(s).map(|&t| (m.work, t))).filter(|p| p.1 > 0.0).collect();
-        md.push_str(&format!(" {:.2} |", if pts.len() >= 2 { fit_exponent(&pts) } else { f64::NAN }));
+    for (label, suffix) in [("wall", "_s"), ("CPU", "_cpu")] {
+        md.push_str(&format!("| fitted exponent b ({label} t ∝ N^b) |"));
+        for s in &stages {
+            let pts: Vec<(f64, f64)> =
+                rows.iter().filter_map(|m| m.extra.get(&format!("{s}{suffix}")).map(|&t| (m.work, t))).filter(|p| p.1 > 0.0).collect();
+            md.push_str(&format!(" {:.2} |", if pts.len() >= 2 { fit_exponent(&pts) } else { f64::NAN }));
+        }
+        md.push('\n');
     }
-    md.push('\n');
     std::fs::write(out.join("scaling.csv"), csv).map_err(usage)?;
     Ok(md)
+}
+
+/// CPU seconds (user + system, all threads) this process has used, from
+/// fields 14 and 15 of `/proc/self/stat` (proc(5)) in ticks of USER_HZ =
+/// 100 per second, the value the Linux ABI fixes for this file; 0 where the
+/// file cannot be read.
+pub fn process_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
+    // The command name (field 2) is in parentheses and may contain spaces.
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else { return 0.0 };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // `rest` starts at field 3, so fields 14 and 15 are f[11] and f[12].
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }
 
 /// Least-squares slope of ln t against ln N.
@@ -1738,5 +1771,23 @@ mod cost_tests {
         assert_eq!(c.iter().filter(|c| c.label.starts_with("heat_")).count(), 12);
         assert!(c.iter().any(|c| c.label == "dem_safety_0.25_settle_2e-3"));
         assert_eq!(scaling_cases(true).len(), 2);
+    }
+
+    #[test]
+    fn process_cpu_time_grows_with_work() {
+        // Consistency check of the /proc/self/stat parser: a busy loop of
+        // this thread must show up as CPU time (5 ticks) well before 20 s
+        // of wall time, however loaded the machine; a parser that read the
+        // wrong fields (constant, or the start time) would not.
+        let before = process_cpu_seconds();
+        let start = std::time::Instant::now();
+        let mut x = 1.0_f64;
+        while process_cpu_seconds() - before < 0.05 && start.elapsed().as_secs_f64() < 20.0 {
+            for _ in 0..10_000 {
+                x = std::hint::black_box(libm::sin(x) + 1.0);
+            }
+        }
+        let used = process_cpu_seconds() - before;
+        assert!((0.05..10.0).contains(&used), "cpu seconds {used} after {:?}, x {x}", start.elapsed());
     }
 }
