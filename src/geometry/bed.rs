@@ -71,6 +71,18 @@ impl Bed {
         Ok(bed)
     }
 
+    /// A validated bed from centres anywhere laterally, in the given order:
+    /// finite x and y are wrapped into the box ([`PeriodicBox::wrap`], which
+    /// keeps in-range coordinates bit for bit).
+    pub fn wrapped(ids: Vec<u32>, mut centres_m: Vec<Vec3>, radii_m: Vec<f64>, periodic: PeriodicBox) -> Result<Self, BedError> {
+        if periodic.is_valid() {
+            for c in centres_m.iter_mut().filter(|c| c.is_finite()) {
+                *c = periodic.wrap(*c);
+            }
+        }
+        Self::new(ids, centres_m, radii_m, periodic)
+    }
+
     /// A validated bed from centres anywhere laterally: x and y are wrapped
     /// into the box first, then the particles are sorted by id.
     pub fn wrapped_sorted(ids: Vec<u32>, centres_m: Vec<Vec3>, radii_m: Vec<f64>, periodic: PeriodicBox) -> Result<Self, BedError> {
@@ -239,6 +251,22 @@ mod tests {
             b
         });
         assert_eq!(msg.0, 3);
+    }
+
+    #[test]
+    fn wrapped_wraps_and_keeps_the_order() {
+        let b = Bed::wrapped(
+            vec![9, 2],
+            vec![Vec3::new(-1e-4, 7e-4, 1e-4), Vec3::new(1e-4, 1e-4, 1e-4)],
+            vec![5e-5, 5e-5],
+            PeriodicBox::new(6e-4, 6e-4),
+        )
+        .unwrap();
+        assert_eq!(b.ids, vec![9, 2]);
+        assert_eq!(b.centres_m[1], Vec3::new(1e-4, 1e-4, 1e-4));
+        assert!((b.centres_m[0].x - 5e-4).abs() < 1e-15 && (b.centres_m[0].y - 1e-4).abs() < 1e-15);
+        let bad = Bed::wrapped(vec![1], vec![Vec3::new(0.0, 0.0, 1e-4)], vec![5e-5], PeriodicBox::new(0.0, 6e-4));
+        assert_eq!(bad, Err(BedError::InvalidBox { key: "box_x_m", value: 0.0 }));
     }
 
     #[test]

@@ -16,5 +16,5 @@ pub use bed::{Bed, BedError, IdSlots, ParticleFault};
 pub use grid::{AxisNeighbours, CellGrid, CellList};
 pub use insertion::SphereInsertion;
 pub use pairs::{ContactPair, ContactPairs, PairsError};
-pub use periodic::{min_image_coord, wrap_coord, PeriodicBox, FLOOR_Z_M};
+pub use periodic::{min_image_coord, period_shift, wrap_coord, PeriodicBox, FLOOR_Z_M};
 pub use vector::Vec3;

@@ -6,7 +6,11 @@
 //! - **wrap**: a coordinate already in `[0, L)` is returned unchanged (no
 //!   arithmetic, so in-range values keep their bits); any other finite value
 //!   becomes `x − L·⌊x/L⌋`, and a result that rounds to `L` (a tiny negative
-//!   `x`) is set to `0`, so the result is always in `[0, L)`.
+//!   `x`) is set to `0`, so the result is always in `[0, L)`. The shift
+//!   `−L·⌊x/L⌋` itself is [`period_shift`]; the ray tracer, which must move a
+//!   remembered sphere image by the same whole periods as the ray, wraps with
+//!   it uncorrected ([`PeriodicBox::wrap_with_shift`]; its grid traversal
+//!   accepts a coordinate on the boundary).
 //! - **minimum image** of a difference `d` of two wrapped coordinates
 //!   (`|d| < L`): `d − L` if `d > L/2`, `d + L` if `d < −L/2`, else `d`;
 //!   so the result is in `[−L/2, L/2]` and `d = ±L/2` is kept as it is.
@@ -27,13 +31,24 @@ pub struct PeriodicBox {
     pub box_y_m: f64,
 }
 
+/// The whole-period shift `−L·⌊x/L⌋` that carries `x` into the box: `0` for
+/// `x` already in `[0, L)`. `x + shift` is the wrap of the module convention
+/// before its boundary correction (it can round to `L`, or to just below 0);
+/// a caller that must move other points by the same whole number of periods
+/// (the ray tracer's excluded sphere image) uses the shift itself.
+#[inline(always)]
+pub fn period_shift(x: f64, l: f64) -> f64 {
+    if x >= 0.0 && x < l { 0.0 } else { -(x / l).floor() * l }
+}
+
 /// Wraps one coordinate into `[0, l)` (see the module convention).
 #[inline(always)]
 pub fn wrap_coord(x: f64, l: f64) -> f64 {
     if x >= 0.0 && x < l {
         return x;
     }
-    let mut w = x - l * (x / l).floor();
+    // x + (−⌊x/L⌋·L) is bit for bit x − L·⌊x/L⌋ (negation is exact).
+    let mut w = x + period_shift(x, l);
     if w < 0.0 {
         // x just below a multiple of L whose quotient rounded up.
         w += l;
@@ -94,6 +109,24 @@ impl PeriodicBox {
         Vec3::new(wrap_coord(p.x, self.box_x_m), wrap_coord(p.y, self.box_y_m), p.z)
     }
 
+    /// Wraps `p` laterally by whole periods, without the boundary correction
+    /// of [`PeriodicBox::wrap`], and returns the shift added (see
+    /// [`period_shift`]): an in-range coordinate is left untouched (shift 0),
+    /// any other gets `x + period_shift(x)`.
+    #[inline(always)]
+    pub fn wrap_with_shift(&self, p: &mut Vec3) -> Vec3 {
+        let mut shift = Vec3::ZERO;
+        if !(p.x >= 0.0 && p.x < self.box_x_m) {
+            shift.x = period_shift(p.x, self.box_x_m);
+            p.x += shift.x;
+        }
+        if !(p.y >= 0.0 && p.y < self.box_y_m) {
+            shift.y = period_shift(p.y, self.box_y_m);
+            p.y += shift.y;
+        }
+        shift
+    }
+
     /// Minimum image of a separation `d = a − b` of two wrapped points.
     #[inline(always)]
     pub fn min_image(&self, d: Vec3) -> Vec3 {
@@ -128,6 +161,20 @@ mod tests {
             let w = wrap_coord(x, l);
             assert!((0.0..l).contains(&w), "{x} → {w}");
         }
+    }
+
+    #[test]
+    fn wrap_with_shift_moves_by_whole_periods() {
+        let b = PeriodicBox::new(6e-4, 5e-4);
+        let mut p = Vec3::new(-1e-4, 1.2e-3, 3.0);
+        let s = b.wrap_with_shift(&mut p);
+        assert_eq!(s, Vec3::new(6e-4, -1e-3, 0.0));
+        assert_eq!(p, Vec3::new(-1e-4 + 6e-4, 1.2e-3 - 1e-3, 3.0));
+        // Away from the boundary rounding it agrees with the corrected wrap.
+        assert_eq!(p, b.wrap(Vec3::new(-1e-4, 1.2e-3, 3.0)));
+        let mut q = Vec3::new(1e-4, 2e-4, -1.0);
+        assert_eq!(b.wrap_with_shift(&mut q), Vec3::ZERO);
+        assert_eq!(q, Vec3::new(1e-4, 2e-4, -1.0));
     }
 
     #[test]

@@ -47,11 +47,19 @@ impl Vec3 {
     pub fn norm(self) -> f64 {
         self.norm2().sqrt()
     }
-    /// `self / |self|` (the multiplication by `1/|v|`, one rounding per component
-    /// more than a division, is the convention of the ray tracer's kernels).
+    /// `self · (1/|self|)`: one reciprocal, then three multiplications (one
+    /// rounding per component more than [`Vec3::normalized_div`]; the form of
+    /// the sintering mechanics).
     #[inline(always)]
     pub fn normalized(self) -> Self {
         self * (1.0 / self.norm())
+    }
+    /// `self / |self|`, each component divided by the length (correctly
+    /// rounded per component; the form of the ray tracer's kernels, whose
+    /// outputs depend on these exact bits).
+    #[inline(always)]
+    pub fn normalized_div(self) -> Self {
+        self / self.norm()
     }
     /// `a·x + self` (the ray-marching update `p + t d`), componentwise `a * x + y`.
     #[inline(always)]
@@ -164,6 +172,10 @@ mod tests {
         assert_eq!(c.norm2(), a.norm2() * b.norm2() - a.dot(b) * a.dot(b));
         assert_eq!(Vec3::new(3.0, 4.0, 0.0).norm(), 5.0);
         assert_eq!(Vec3::new(0.0, 0.0, 2.0).normalized(), Vec3::Z);
+        // The dividing form is the componentwise division by the length.
+        let v = Vec3::new(0.3, -0.5, 0.81);
+        let l = (0.3f64 * 0.3 + 0.5 * 0.5 + 0.81 * 0.81).sqrt();
+        assert_eq!(v.normalized_div().to_array(), [0.3 / l, -0.5 / l, 0.81 / l]);
         assert_eq!(a.axpy(2.0, b), Vec3::new(-3.0, 3.0, 11.0));
         assert_eq!((a[0], a[1], a[2]), (1.0, 2.0, 3.0));
         assert_eq!(Vec3::from([1.0, 2.0, 3.0]), a);
