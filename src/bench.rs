@@ -716,15 +716,16 @@ fn faer_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
 /// uniform to ~1e-34) with otherwise default parameters and seed `seed`, in
 /// the current rayon pool, and returns the work counters; the caller times it.
 fn bench_trace(
-    bed: &crate::raytrace::Bed,
+    bed: &crate::raytrace::OpticalBed,
     optics: &crate::raytrace::MediumOptics,
     rays: u64,
     seed: u64,
 ) -> Result<crate::raytrace::ScanTally, crate::raytrace::TraceError> {
     use crate::raytrace::TraceParams;
-    let c = [0.5 * bed.box_x_m, 0.5 * bed.box_y_m];
+    let [lx, ly] = bed.bed.periodic.lengths_m();
+    let c = [0.5 * lx, 0.5 * ly];
     let params = TraceParams {
-        beam_radius_m: 4.0 * bed.box_x_m.max(bed.box_y_m),
+        beam_radius_m: 4.0 * lx.max(ly),
         scan_start_m: c,
         scan_end_m: c,
         scan_spacing_m: None,
@@ -772,38 +773,38 @@ fn tally_digest(t: &crate::raytrace::ScanTally) -> f64 {
 /// `bed` repeated `nx × ny` times (box `nx Lx × ny Ly`; copy `(kx, ky)` of
 /// particle `i` has id `id_i + (ky nx + kx)(max id + 1)`): a bed of the same
 /// local structure and `nx ny` times the particles, periodic like the original.
-fn tiled_bed(bed: &crate::raytrace::Bed, nx: u32, ny: u32) -> crate::raytrace::Bed {
+fn tiled_bed(optical: &crate::raytrace::OpticalBed, nx: u32, ny: u32) -> Result<crate::raytrace::OpticalBed, Error> {
+    let bed = &optical.bed;
+    let [lx, ly] = bed.periodic.lengths_m();
     let stride = bed.ids.iter().max().map_or(0, |&m| m + 1);
-    let mut out = crate::raytrace::Bed {
-        box_x_m: nx as f64 * bed.box_x_m,
-        box_y_m: ny as f64 * bed.box_y_m,
-        contact_radius_scale: bed.contact_radius_scale,
-        ..Default::default()
-    };
+    let (mut ids, mut centres, mut radii) = (Vec::new(), Vec::new(), Vec::new());
     for ky in 0..ny {
         for kx in 0..nx {
             let k = ky * nx + kx;
-            for ((c, &r), &id) in bed.centers_m.iter().zip(&bed.radii_m).zip(&bed.ids) {
-                out.centers_m.push([c[0] + kx as f64 * bed.box_x_m, c[1] + ky as f64 * bed.box_y_m, c[2]]);
-                out.radii_m.push(r);
-                out.ids.push(id + k * stride);
+            for ((c, &r), &id) in bed.centres_m.iter().zip(&bed.radii_m).zip(&bed.ids) {
+                centres.push(crate::geometry::Vec3::new(c.x + kx as f64 * lx, c.y + ky as f64 * ly, c.z));
+                radii.push(r);
+                ids.push(id + k * stride);
             }
         }
     }
-    out
+    // Wrapped as the tracer's grid wrapped them (a copy can round onto the far boundary).
+    let periodic = crate::geometry::PeriodicBox::new(nx as f64 * lx, ny as f64 * ly);
+    let tiled = crate::geometry::Bed::wrapped(ids, centres, radii, periodic).map_err(|e| usage(format!("tiled absorb bed: {e}")))?;
+    Ok(crate::raytrace::OpticalBed::new(tiled, optical.contact_radius_scale))
 }
 
 /// The bed of `particles` particles of the absorb benchmark (one of
 /// [`ABSORB_BED_PARTICLES`]): the pack + optics stages of
 /// `stages/bench/absorb_bed.toml` (20k) or `absorb_bed_5k.toml` (5k), from the
 /// store (built on first use); 100k is the 20k bed tiled 5 × 1.
-fn absorb_bed(store: &Path, particles: u32) -> Result<(crate::raytrace::Bed, crate::raytrace::MediumOptics), Error> {
+fn absorb_bed(store: &Path, particles: u32) -> Result<(crate::raytrace::OpticalBed, crate::raytrace::MediumOptics), Error> {
     let path = match particles {
         5_000 => ABSORB_BED_5K_SCENE,
         20_000 => ABSORB_BED_SCENE,
         100_000 => {
             let (bed, optics) = absorb_bed(store, 20_000)?;
-            return Ok((tiled_bed(&bed, 5, 1), optics));
+            return Ok((tiled_bed(&bed, 5, 1)?, optics));
         }
         other => return Err(usage(format!("no absorb benchmark bed of {other} particles (5000, 20000 or 100000)"))),
     };

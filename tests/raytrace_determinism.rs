@@ -2,9 +2,9 @@
 //! thread count, with the energy ledger closed at every position.
 
 use pbfsim::raytrace::testbed::{random_sequential_addition, RsaBedParams};
-use pbfsim::raytrace::{trace_scan, Bed, MediumOptics, ScanTally, Substrate, TraceParams};
+use pbfsim::raytrace::{trace_scan, MediumOptics, OpticalBed, ScanTally, Substrate, TraceParams};
 
-fn sintered_bed() -> Bed {
+fn sintered_bed() -> OpticalBed {
     // RSA spheres, then every radius grown by 8 %: DEM-like overlaps (union bodies).
     let mut bed = random_sequential_addition(&RsaBedParams {
         box_x_m: 0.3e-3,
@@ -16,20 +16,20 @@ fn sintered_bed() -> Bed {
         max_attempts: 200_000,
         seed: 5,
     });
-    bed.radii_m.iter_mut().for_each(|r| *r *= 1.08);
+    bed.bed.radii_m.iter_mut().for_each(|r| *r *= 1.08);
     let overlaps = (0..bed.len())
         .flat_map(|i| (0..i).map(move |j| (i, j)))
         .filter(|&(i, j)| {
-            let (a, b) = (bed.centers_m[i], bed.centers_m[j]);
+            let (a, b) = (bed.bed.centres_m[i], bed.bed.centres_m[j]);
             let d2: f64 = (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum();
-            d2 < (bed.radii_m[i] + bed.radii_m[j]).powi(2)
+            d2 < (bed.bed.radii_m[i] + bed.bed.radii_m[j]).powi(2)
         })
         .count();
     assert!(overlaps > 10, "only {overlaps} overlaps");
     bed
 }
 
-fn scan(threads: usize, bed: &Bed, params: &TraceParams) -> ScanTally {
+fn scan(threads: usize, bed: &OpticalBed, params: &TraceParams) -> ScanTally {
     let optics = MediumOptics { n: 1.53, absorption_coeff_per_m: 2e4, scattering_coeff_per_m: 3e4, asymmetry_g: 0.7 };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| trace_scan(bed, &optics, params, &mut |_| {}).unwrap())

@@ -1,7 +1,8 @@
 //! Hard cases of the ray tracer: each must stay finite and conserve energy.
 
 use pbfsim::raytrace::testbed::{random_sequential_addition, simple_cubic_bed, RsaBedParams};
-use pbfsim::raytrace::{trace_scan, Bed, MediumOptics, RayResult, Substrate, TraceParams, Tracer};
+use pbfsim::geometry::{Bed, PeriodicBox, Vec3};
+use pbfsim::raytrace::{trace_scan, MediumOptics, OpticalBed, RayResult, Substrate, TraceParams, Tracer};
 
 fn optics(n: f64, alpha: f64) -> MediumOptics {
     MediumOptics { n, absorption_coeff_per_m: alpha, scattering_coeff_per_m: 0.0, asymmetry_g: 0.0 }
@@ -22,15 +23,9 @@ fn check_ledger(r: &RayResult) {
 }
 
 /// Two spheres of radius 1 stacked along z, centre distance `gap` (< 2: overlapping).
-fn pair(gap: f64) -> Bed {
-    Bed {
-        centers_m: vec![[5.0, 5.0, 1.0], [5.0, 5.0, 1.0 + gap]],
-        radii_m: vec![1.0, 1.0],
-        ids: vec![10, 20],
-        box_x_m: 10.0,
-        box_y_m: 10.0,
-        contact_radius_scale: None,
-    }
+fn pair(gap: f64) -> OpticalBed {
+    let centres = vec![Vec3::new(5.0, 5.0, 1.0), Vec3::new(5.0, 5.0, 1.0 + gap)];
+    OpticalBed::union(Bed::new(vec![10, 20], centres, vec![1.0, 1.0], PeriodicBox::new(10.0, 10.0)).unwrap())
 }
 
 #[test]
@@ -210,7 +205,7 @@ fn beam_partly_outside_the_domain_and_empty_bed() {
         assert!(s.ledger_error().abs() < 1e-12, "{s:?}");
         assert!(s.absorbed > 0.1);
     }
-    let empty = Bed { box_x_m: 1.0, box_y_m: 1.0, ..Default::default() };
+    let empty = OpticalBed::union(Bed { periodic: PeriodicBox::new(1.0, 1.0), ..Default::default() });
     let t = trace_scan(&empty, &optics(1.5, 0.8), &p, &mut |_| {}).unwrap();
     for s in &t.positions {
         assert_eq!(s.transmitted, 1.0);
@@ -221,7 +216,7 @@ fn beam_partly_outside_the_domain_and_empty_bed() {
 #[test]
 fn periodic_images_wrap_sphere_across_the_boundary() {
     // A sphere centred on the x = 0 boundary is hit from both sides of the box.
-    let bed = Bed { centers_m: vec![[0.0, 2.0, 1.0]], radii_m: vec![1.0], ids: vec![7], box_x_m: 4.0, box_y_m: 4.0, contact_radius_scale: None };
+    let bed = OpticalBed::union(Bed::new(vec![7], vec![Vec3::new(0.0, 2.0, 1.0)], vec![1.0], PeriodicBox::new(4.0, 4.0)).unwrap());
     let tr = Tracer::new(&bed, &optics(1.5, 1e6), &unit()).unwrap();
     for x in [0.5, 3.5, -0.5, 4.5] {
         let r = tr.trace_ray([x, 2.0, 5.0], [0.0, 0.0, -1.0], 3).unwrap();

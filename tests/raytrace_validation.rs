@@ -4,7 +4,8 @@
 
 use pbfsim::optics::geometric::{q_abs_geometric, q_abs_geometric_polarised};
 use pbfsim::raytrace::testbed::{random_sequential_addition, simple_cubic_bed, RsaBedParams};
-use pbfsim::raytrace::{trace_scan, trace_single_sphere, Bed, MediumOptics, Substrate, TraceParams};
+use pbfsim::geometry::{Bed, PeriodicBox};
+use pbfsim::raytrace::{trace_scan, trace_single_sphere, MediumOptics, OpticalBed, Substrate, TraceParams};
 
 /// Rays per single-sphere case. The Monte Carlo standard error of `Q_abs` is
 /// `σ = s/√N`, with a per-ray relative spread `s/Q` of at most 0.63 over the
@@ -56,7 +57,7 @@ fn single_sphere_q_abs_matches_geometric_quadratures() {
     }
 }
 
-fn pa12_like_bed(height_m: f64, seed: u64) -> Bed {
+fn pa12_like_bed(height_m: f64, seed: u64) -> OpticalBed {
     random_sequential_addition(&RsaBedParams {
         box_x_m: 0.4e-3,
         box_y_m: 0.4e-3,
@@ -160,7 +161,7 @@ fn opaque_monolayer_top_layer_takes_the_direct_hits() {
 
 #[test]
 fn substrate_models_split_the_empty_bed() {
-    let bed = Bed { box_x_m: 1e-3, box_y_m: 1e-3, ..Default::default() };
+    let bed = OpticalBed::union(Bed { periodic: PeriodicBox::new(1e-3, 1e-3), ..Default::default() });
     let base = TraceParams { rays_per_position: 5000, incidence_angle_rad: 0.3, ..Default::default() };
     for (sub, want_r) in [(Substrate::Absorbing, 0.0), (Substrate::Transparent, 0.0), (Substrate::Specular, 0.6)] {
         let p = TraceParams { substrate: sub, substrate_reflectance: 0.6, ..base.clone() };

@@ -17,7 +17,8 @@
 //! interpolated linearly in sRGB between them (an approximation of the
 //! paper's interpolation in Msh space).
 
-use crate::raytrace::Bed;
+use crate::geometry::Vec3;
+use crate::raytrace::OpticalBed as Bed;
 use crate::raytrace::index::GridIndex;
 use crate::raytrace::tracer::{Counters, Geometry, OutsideEvent};
 use std::path::Path;
@@ -104,8 +105,8 @@ const TITLE_MARGIN: usize = 30;
 
 fn check(bed: &Bed, f: &Field<'_>) -> Result<GridIndex, RenderError> {
     bed.validate().map_err(|e| RenderError::Input(e.to_string()))?;
-    if f.values.len() != bed.centers_m.len() {
-        return Err(RenderError::Input(format!("{} values for {} particles", f.values.len(), bed.centers_m.len())));
+    if f.values.len() != bed.len() {
+        return Err(RenderError::Input(format!("{} values for {} particles", f.values.len(), bed.len())));
     }
     Ok(GridIndex::build(bed))
 }
@@ -113,7 +114,7 @@ fn check(bed: &Bed, f: &Field<'_>) -> Result<GridIndex, RenderError> {
 /// The bed from above: one vertical ray per pixel over the periodic box.
 pub fn top_view(bed: &Bed, f: &Field<'_>, title: &str) -> Result<Image, RenderError> {
     let index = check(bed, f)?;
-    let (lx, ly) = (bed.box_x_m, bed.box_y_m);
+    let [lx, ly] = bed.bed.periodic.lengths_m();
     let px = lx.max(ly) / PANEL_PIXELS as f64;
     let (w, h) = ((lx / px).round() as usize, (ly / px).round() as usize);
     let mut img = Image::new(w + BAR_MARGIN, h + TITLE_MARGIN, BACKGROUND);
@@ -122,11 +123,11 @@ pub fn top_view(bed: &Bed, f: &Field<'_>, title: &str) -> Result<Image, RenderEr
     for j in 0..h {
         for i in 0..w {
             // Image rows run from +y (top) to −y.
-            let o = [(i as f64 + 0.5) * px, ly - (j as f64 + 0.5) * px, z0];
-            let c = match index.next_outside(o, [0.0, 0.0, -1.0], None, &mut ctr) {
+            let o = Vec3::new((i as f64 + 0.5) * px, ly - (j as f64 + 0.5) * px, z0);
+            let c = match index.next_outside(o, Vec3::new(0.0, 0.0, -1.0), None, &mut ctr) {
                 OutsideEvent::Hit { t, sphere, center } => {
                     let r = index.radius(sphere);
-                    let nz = ((z0 - t - center[2]) / r).clamp(0.0, 1.0);
+                    let nz = ((z0 - t - center.z) / r).clamp(0.0, 1.0);
                     shade(colour(normalised(f, f.values[sphere as usize])), 0.35 + 0.65 * nz)
                 }
                 _ => FLOOR,
@@ -143,13 +144,13 @@ pub fn top_view(bed: &Bed, f: &Field<'_>, title: &str) -> Result<Image, RenderEr
 /// top of the bed).
 pub fn cut_view(bed: &Bed, f: &Field<'_>, y_m: f64, title: &str) -> Result<Image, RenderError> {
     let index = check(bed, f)?;
-    let (lx, zt) = (bed.box_x_m, index.z_top_m());
+    let (lx, zt) = (bed.bed.periodic.box_x_m, index.z_top_m());
     let px = lx.max(zt) / PANEL_PIXELS as f64;
     let (w, h) = ((lx / px).round() as usize, (zt / px).round().max(1.0) as usize);
     let mut img = Image::new(w + BAR_MARGIN, h + TITLE_MARGIN + 4, BACKGROUND);
     for j in 0..h {
         for i in 0..w {
-            let mut p = [(i as f64 + 0.5) * px, y_m, zt - (j as f64 + 0.5) * px];
+            let mut p = Vec3::new((i as f64 + 0.5) * px, y_m, zt - (j as f64 + 0.5) * px);
             index.wrap(&mut p);
             let c = match index.locate(p) {
                 Some((s, _)) => colour(normalised(f, f.values[s as usize])),
@@ -327,7 +328,7 @@ pub fn export_record(
     // were produced under (no real-neck rescaling, which only the optics needs).
     let e_contact = crate::stages::bed::scalar("export", &domain, "domain", "contact_youngs_modulus_pa").map_err(|e| bad(e.to_string()))?;
     let bed = crate::stages::absorb::bed_from(&particles, &domain, e_contact).map_err(|e| bad(e.to_string()))?;
-    let mut by_id: Vec<(u32, usize)> = bed.ids.iter().copied().zip(0..).collect();
+    let mut by_id: Vec<(u32, usize)> = bed.bed.ids.iter().copied().zip(0..).collect();
     by_id.sort_unstable();
     let index_of = |id: u32| by_id.binary_search_by_key(&id, |e| e.0).ok().map(|k| by_id[k].1);
     let e = |e: crate::pipeline::StoreError| bad(e.to_string());
@@ -335,7 +336,7 @@ pub fn export_record(
     let (pid, tmax) = (u32s(&peaks, "peak_temperature", "particle_id").map_err(e)?, f64s(&peaks, "peak_temperature", "t_max_k").map_err(e)?);
     let (fi, fp) = (u32s(&frames, "thermal_frames", "frame_index").map_err(e)?, u32s(&frames, "thermal_frames", "particle_id").map_err(e)?);
     let (ft, fm) = (f64s(&frames, "thermal_frames", "temperature_k").map_err(e)?, f64s(&frames, "thermal_frames", "melt_fraction").map_err(e)?);
-    let n = bed.ids.len();
+    let n = bed.len();
     let (mut temp, mut melt) = (vec![f64::NAN; n], vec![f64::NAN; n]);
     let mut t_lo = f64::INFINITY;
     for r in 0..fi.len() {
@@ -365,7 +366,7 @@ pub fn export_record(
             return Err(bad(format!("--frame {f}: the run has frames 0 to {last}")));
         }
     }
-    let y0 = f64s(&summary, "absorb_summary", "y_m").map_err(e)?.first().copied().unwrap_or(0.5 * bed.box_y_m);
+    let y0 = f64s(&summary, "absorb_summary", "y_m").map_err(e)?.first().copied().unwrap_or(0.5 * bed.bed.periodic.box_y_m);
     let (tag, tl, ml, when) = match frame {
         Some(f) => (format!("_{f:05}"), "T [K]", "melt fraction [-]", format!("frame {f}")),
         None => (String::new(), "peak T [K]", "max melt fraction [-]", "over the run".to_string()),
@@ -394,7 +395,8 @@ mod tests {
     use super::*;
 
     fn one_sphere() -> Bed {
-        Bed { centers_m: vec![[50e-6, 50e-6, 20e-6]], radii_m: vec![20e-6], ids: vec![1], box_x_m: 100e-6, box_y_m: 100e-6, contact_radius_scale: None }
+        let bed = crate::geometry::Bed::new(vec![1], vec![Vec3::new(50e-6, 50e-6, 20e-6)], vec![20e-6], crate::geometry::PeriodicBox::new(100e-6, 100e-6));
+        Bed::union(bed.unwrap())
     }
 
     #[test]

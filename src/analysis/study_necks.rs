@@ -23,7 +23,7 @@ use super::scenes::{Overrides, SceneRun};
 use super::svg::{Plot, Series, Style};
 use super::validate::{Ctx, Error, Section, Verdict, figure_path, table_path};
 use crate::pipeline;
-use crate::raytrace::{Bed, ScanTally, TraceParams, trace_scan};
+use crate::raytrace::{OpticalBed as Bed, ScanTally, TraceParams, trace_scan};
 use crate::stages::absorb::{bed_from, medium_from};
 
 const RTA_NAME: &str = "necks_rta";
@@ -172,20 +172,19 @@ impl Direct {
     }
 }
 
-/// Contact statistics of `bed` (minimum image in the periodic x, y; every
-/// pair once): neck radius a = s √(R* δ), s the bed's contact-radius scale.
-fn neck_stats(bed: &Bed) -> NeckStats {
-    let s = bed.contact_radius_scale.unwrap_or(1.0);
-    let n = bed.radii_m.len();
-    let wrap = |d: f64, l: f64| d - l * libm::round(d / l);
+/// Contact statistics of `bed` (the box's minimum image in the periodic x, y;
+/// every pair once): neck radius a = s √(R* δ), s the bed's contact-radius scale.
+fn neck_stats(optical: &Bed) -> NeckStats {
+    let s = optical.contact_radius_scale.unwrap_or(1.0);
+    let bed = &optical.bed;
+    let n = bed.len();
     let (mut contacts, mut sum_a, mut neck_area, mut surface) = (0usize, 0.0, 0.0, 0.0);
     for i in 0..n {
-        let (ci, ri) = (bed.centers_m[i], bed.radii_m[i]);
+        let (ci, ri) = (bed.centres_m[i], bed.radii_m[i]);
         surface += 4.0 * std::f64::consts::PI * ri * ri;
         for j in i + 1..n {
-            let (cj, rj) = (bed.centers_m[j], bed.radii_m[j]);
-            let d = [wrap(cj[0] - ci[0], bed.box_x_m), wrap(cj[1] - ci[1], bed.box_y_m), cj[2] - ci[2]];
-            let dist = libm::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            let (cj, rj) = (bed.centres_m[j], bed.radii_m[j]);
+            let dist = bed.periodic.separation(cj, ci).norm();
             let overlap = ri + rj - dist;
             if overlap > 0.0 {
                 let a2 = s * s * ri * rj / (ri + rj) * overlap;
@@ -554,14 +553,9 @@ mod tests {
         // Two equal spheres touching across the periodic x boundary with
         // overlap δ: one contact, a² = s² R* δ, R* = r/2.
         let (r, delta, lx) = (20e-6, 1e-7, 100e-6);
-        let bed = Bed {
-            centers_m: vec![[1e-6, 50e-6, r], [lx + 1e-6 - (2.0 * r - delta), 50e-6, r]],
-            radii_m: vec![r, r],
-            ids: vec![0, 1],
-            box_x_m: lx,
-            box_y_m: lx,
-            contact_radius_scale: Some(0.5),
-        };
+        use crate::geometry::{PeriodicBox, Vec3};
+        let centres = vec![Vec3::new(1e-6, 50e-6, r), Vec3::new(lx + 1e-6 - (2.0 * r - delta), 50e-6, r)];
+        let bed = Bed::new(crate::geometry::Bed::new(vec![0, 1], centres, vec![r, r], PeriodicBox::new(lx, lx)).unwrap(), Some(0.5));
         let st = neck_stats(&bed);
         assert_eq!(st.contacts, 1);
         let a = 0.5 * (0.5 * r * delta).sqrt();

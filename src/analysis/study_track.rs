@@ -269,7 +269,7 @@ impl Section for Track {
         let particles = ctx.runner.output(&run, "pack", "particles")?;
         let e_contact = crate::stages::bed::scalar("validate", &domain, "domain", "contact_youngs_modulus_pa").map_err(err)?;
         let rbed = crate::stages::absorb::bed_from(&particles, &domain, e_contact).map_err(err)?;
-        if rbed.ids != ids {
+        if rbed.bed.ids != ids {
             return Err(err("render bed and thermal bed list different particles"));
         }
         // The bar spans the preheat to the end of melting (hotter particles take the top colour).

@@ -265,10 +265,14 @@ impl Section for TrackSinter {
         let particles = ctx.runner.output(&run, "pack", "particles")?;
         let e_contact = crate::stages::bed::scalar("validate", &domain, "domain", "contact_youngs_modulus_pa").map_err(err)?;
         let rbed = crate::stages::absorb::bed_from(&particles, &domain, e_contact).map_err(err)?;
-        if rbed.ids != ids {
+        if rbed.bed.ids != ids {
             return Err(err("render bed and thermal bed list different particles"));
         }
-        let fbed = crate::raytrace::Bed { centers_m: fin.clone(), ..rbed.clone() };
+        let fbed = {
+            let b = &rbed.bed;
+            let moved = crate::geometry::Bed::wrapped(b.ids.clone(), fin.iter().map(|&c| Vec3::from_array(c)).collect(), b.radii_m.clone(), b.periodic).map_err(err)?;
+            crate::raytrace::OpticalBed::new(moved, rbed.contact_radius_scale)
+        };
         let beam_m = g.beam_radius_um * 1e-6;
 
         // Far field: more than FAR_RADII largest radii from every sintered particle.

@@ -4,6 +4,7 @@
 //! normalised over the sphere, `2π ∫₋₁¹ p(μ) dμ = 1`, and its mean cosine is the
 //! asymmetry parameter `g = 2π ∫₋₁¹ μ p(μ) dμ`.
 
+use crate::geometry::Vec3;
 use crate::rng::Rng;
 
 /// One scattering phase function: its density and an exact sampler.
@@ -64,22 +65,20 @@ impl PhaseFunction for HenyeyGreenstein {
 
 /// Turns direction `d` (unit) by the scattering-angle cosine `mu` and azimuth
 /// `phi` about itself, returning a unit vector.
-pub fn scatter_direction(d: [f64; 3], mu: f64, phi: f64) -> [f64; 3] {
+pub fn scatter_direction(d: Vec3, mu: f64, phi: f64) -> Vec3 {
     let sin_t = libm::sqrt((1.0 - mu * mu).max(0.0));
     let (sp, cp) = (libm::sin(phi), libm::cos(phi));
     // Orthonormal basis (u, v, d) by Duff et al. (2017), "Building an
     // orthonormal basis, revisited", JCGT 6(1).
-    let sign = if d[2] >= 0.0 { 1.0 } else { -1.0 };
-    let a = -1.0 / (sign + d[2]);
-    let b = d[0] * d[1] * a;
-    let u = [1.0 + sign * d[0] * d[0] * a, sign * b, -sign * d[0]];
-    let v = [b, sign + d[1] * d[1] * a, -d[1]];
-    let mut out = [0.0; 3];
-    for k in 0..3 {
-        out[k] = sin_t * (cp * u[k] + sp * v[k]) + mu * d[k];
-    }
-    let norm = libm::sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2]);
-    [out[0] / norm, out[1] / norm, out[2] / norm]
+    let sign = if d.z >= 0.0 { 1.0 } else { -1.0 };
+    let a = -1.0 / (sign + d.z);
+    let b = d.x * d.y * a;
+    let u = Vec3::new(1.0 + sign * d.x * d.x * a, sign * b, -sign * d.x);
+    let v = Vec3::new(b, sign + d.y * d.y * a, -d.y);
+    // Per component sin θ (cos φ u + sin φ v) + μ d, then divided by its length.
+    let out = sin_t * (cp * u + sp * v) + mu * d;
+    let norm = libm::sqrt(out.x * out.x + out.y * out.y + out.z * out.z);
+    out / norm
 }
 
 #[cfg(test)]
@@ -145,18 +144,15 @@ mod tests {
 
     #[test]
     fn scatter_direction_has_requested_angle() {
-        let d = {
-            let v = [0.3, -0.5, 0.81];
-            let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] as f64).sqrt();
-            [v[0] / n, v[1] / n, v[2] / n]
-        };
+        let d = Vec3::new(0.3, -0.5, 0.81).normalized_div();
         for (mu, phi) in [(0.9, 0.1), (-0.4, 2.0), (0.0, 5.0), (1.0, 1.0), (-1.0, 0.0)] {
             let o = scatter_direction(d, mu, phi);
-            let dot = o[0] * d[0] + o[1] * d[1] + o[2] * d[2];
+            let dot = o.dot(d);
             assert!((dot - mu).abs() < 1e-12, "mu={mu}: {dot}");
+            assert!((o.norm() - 1.0).abs() < 1e-15);
         }
         // Straight down, the degenerate branch of the basis.
-        let o = scatter_direction([0.0, 0.0, -1.0], 0.5, 0.3);
-        assert!((-o[2] - 0.5).abs() < 1e-12);
+        let o = scatter_direction(Vec3::new(0.0, 0.0, -1.0), 0.5, 0.3);
+        assert!((-o.z - 0.5).abs() < 1e-12);
     }
 }

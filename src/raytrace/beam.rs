@@ -10,6 +10,7 @@
 //! thus stretched by `1/cosθ`, as it should.
 
 use super::TraceParams;
+use crate::geometry::Vec3;
 use crate::rng::Rng;
 
 /// Scan spacing used when [`TraceParams::scan_spacing_m`] is unset, as a
@@ -65,9 +66,9 @@ pub fn scan_positions(p: &TraceParams) -> Vec<[f64; 2]> {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct GaussianBeam {
     /// Unit propagation direction (downward, `d_z < 0`).
-    pub dir: [f64; 3],
-    e1: [f64; 3],
-    e2: [f64; 3],
+    pub dir: Vec3,
+    e1: Vec3,
+    e2: Vec3,
     sigma_m: f64,
     /// Height of the start plane [m].
     z_plane_m: f64,
@@ -77,26 +78,23 @@ impl GaussianBeam {
     pub fn new(p: &TraceParams, z_plane_m: f64) -> Self {
         let (st, ct) = (libm::sin(p.incidence_angle_rad), libm::cos(p.incidence_angle_rad));
         let (sp, cp) = (libm::sin(p.incidence_azimuth_rad), libm::cos(p.incidence_azimuth_rad));
-        let dir = [st * cp, st * sp, -ct];
+        let dir = Vec3::new(st * cp, st * sp, -ct);
         // e2 is horizontal and perpendicular to the plane of incidence; e1 = e2 × dir.
-        let e2 = [-sp, cp, 0.0];
-        let e1 = [e2[1] * dir[2] - e2[2] * dir[1], e2[2] * dir[0] - e2[0] * dir[2], e2[0] * dir[1] - e2[1] * dir[0]];
+        let e2 = Vec3::new(-sp, cp, 0.0);
+        let e1 = e2.cross(dir);
         Self { dir, e1, e2, sigma_m: 0.5 * p.beam_radius_m, z_plane_m }
     }
 
     /// Start point on the top plane of a ray of the beam centred at `xy`.
     /// Draws two normal deviates from `rng`.
     #[inline]
-    pub fn start(&self, xy: [f64; 2], rng: &mut Rng) -> [f64; 3] {
+    pub fn start(&self, xy: [f64; 2], rng: &mut Rng) -> Vec3 {
         let a = self.sigma_m * rng.normal();
         let b = self.sigma_m * rng.normal();
-        let q = [
-            xy[0] + a * self.e1[0] + b * self.e2[0],
-            xy[1] + a * self.e1[1] + b * self.e2[1],
-            self.z_plane_m + a * self.e1[2] + b * self.e2[2],
-        ];
-        let t = (self.z_plane_m - q[2]) / self.dir[2];
-        [q[0] + t * self.dir[0], q[1] + t * self.dir[1], self.z_plane_m]
+        let (e1, e2, dir) = (self.e1, self.e2, self.dir);
+        let q = Vec3::new(xy[0] + a * e1.x + b * e2.x, xy[1] + a * e1.y + b * e2.y, self.z_plane_m + a * e1.z + b * e2.z);
+        let t = (self.z_plane_m - q.z) / dir.z;
+        Vec3::new(q.x + t * dir.x, q.y + t * dir.y, self.z_plane_m)
     }
 }
 
@@ -141,10 +139,10 @@ mod tests {
             let (mut sx, mut sx2, mut sy2) = (0.0, 0.0, 0.0);
             for i in 0..n {
                 let o = beam.start([1.0, -2.0], &mut rng::stream(3, "beam-test", 0, i));
-                assert_eq!(o[2], 5.0);
-                sx += o[0] - 1.0;
-                sx2 += (o[0] - 1.0) * (o[0] - 1.0);
-                sy2 += (o[1] + 2.0) * (o[1] + 2.0);
+                assert_eq!(o.z, 5.0);
+                sx += o.x - 1.0;
+                sx2 += (o.x - 1.0) * (o.x - 1.0);
+                sy2 += (o.y + 2.0) * (o.y + 2.0);
             }
             let nf = n as f64;
             let var_x = sx2 / nf;
@@ -156,8 +154,8 @@ mod tests {
             assert!((var_y - 1.0).abs() < 0.02, "θ={theta}: var_y {var_y}");
             assert!((sx / nf).abs() < 5.0 * want_x.sqrt() / nf.sqrt());
             let d = beam.dir;
-            assert!((d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - 1.0).abs() < 1e-15);
-            assert!((d[2] + libm::cos(theta)).abs() < 1e-15);
+            assert!((d.norm2() - 1.0).abs() < 1e-15);
+            assert!((d.z + libm::cos(theta)).abs() < 1e-15);
         }
     }
 }

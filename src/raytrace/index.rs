@@ -11,8 +11,9 @@
 //! `⌊i/n⌋·L` is added to the stored centres, so rays cross lateral boundaries
 //! seamlessly. The cell size only affects speed, never which hit is found.
 
-use super::tracer::{dot, sub, Counters, Geometry, Neighbour, OutsideEvent};
-use super::Bed;
+use super::tracer::{Counters, Geometry, Neighbour, OutsideEvent};
+use super::OpticalBed;
+use crate::geometry::{PeriodicBox, Vec3};
 
 /// Target cell edge as a multiple of the mean sphere diameter.
 const CELL_PER_DIAMETER: f64 = 1.0;
@@ -63,9 +64,18 @@ fn tile_offsets(box_m: [f64; 2], shift: [f64; 2]) -> [[f64; 2]; 9] {
     t
 }
 
+/// Centre and squared radius of one sphere, as the traversal reads them
+/// (kept apart from the 4-byte cell entries so the working set stays in cache).
+#[derive(Clone, Copy, Debug)]
+struct SphereRecord {
+    centre_m: Vec3,
+    radius2_m2: f64,
+}
+
 /// Uniform grid over a periodic bed.
 #[derive(Clone, Debug)]
 pub(crate) struct GridIndex {
+    periodic: PeriodicBox,
     box_m: [f64; 2],
     n: [i64; 3],
     cell_m: [f64; 3],
@@ -74,9 +84,8 @@ pub(crate) struct GridIndex {
     cell_start: Vec<u32>,
     /// Packed cell entries (see [`pack`]).
     entries: Vec<u32>,
-    /// Wrapped centre and squared radius of each sphere (kept apart from the
-    /// 4-byte cell entries so the traversal's working set stays in cache).
-    spheres: Vec<[f64; 4]>,
+    /// Centre and squared radius of each sphere.
+    spheres: Vec<SphereRecord>,
     /// `image · L` of the nine image codes (the offsets of the primary tile).
     img_off: [[f64; 2]; 9],
     /// Radii by bed index.
@@ -86,19 +95,19 @@ pub(crate) struct GridIndex {
 }
 
 impl GridIndex {
-    /// Builds the grid of a validated bed.
-    pub fn build(bed: &Bed) -> Self {
-        let lx = bed.box_x_m;
-        let ly = bed.box_y_m;
-        let wrap1 = crate::geometry::wrap_coord;
-        let centers: Vec<[f64; 3]> =
-            bed.centers_m.iter().map(|c| [wrap1(c[0], lx), wrap1(c[1], ly), c[2]]).collect();
+    /// Builds the grid of a validated bed (whose centres are in the box:
+    /// [`crate::geometry::Bed::validate`]).
+    pub fn build(optical: &OpticalBed) -> Self {
+        let bed = &optical.bed;
+        let periodic = bed.periodic;
+        let [lx, ly] = periodic.lengths_m();
+        let centers: &[Vec3] = &bed.centres_m;
         let radii = bed.radii_m.clone();
         let count = radii.len();
         let (mut z_lo, mut z_hi) = (0.0f64, 0.0f64);
         for (c, &r) in centers.iter().zip(&radii) {
-            z_lo = z_lo.min(c[2] - r);
-            z_hi = z_hi.max(c[2] + r);
+            z_lo = z_lo.min(c.z - r);
+            z_hi = z_hi.max(c.z + r);
         }
         let mean_d = if count > 0 { 2.0 * radii.iter().sum::<f64>() / count as f64 } else { lx.min(ly) };
         let mut h = CELL_PER_DIAMETER * mean_d;
@@ -114,6 +123,7 @@ impl GridIndex {
         let cell_m = [lx / nx as f64, ly / ny as f64, if z_hi > z_lo { (z_hi - z_lo) / nz as f64 } else { 1.0 }];
         let n = [nx, ny, nz];
         let mut grid = Self {
+            periodic,
             box_m: [lx, ly],
             n,
             cell_m,
@@ -121,7 +131,7 @@ impl GridIndex {
             z_hi,
             cell_start: vec![0; (nx * ny * nz + 1) as usize],
             entries: Vec::new(),
-            spheres: centers.iter().zip(&radii).map(|(c, r)| [c[0], c[1], c[2], r * r]).collect(),
+            spheres: centers.iter().zip(&radii).map(|(&c, r)| SphereRecord { centre_m: c, radius2_m2: r * r }).collect(),
             img_off: tile_offsets([lx, ly], [0.0, 0.0]),
             radii,
             nb_start: vec![0; count + 1],
@@ -150,27 +160,27 @@ impl GridIndex {
                 grid.entries[k as usize] = pack(i as u32, img);
             }
         }
-        grid.build_neighbours(&centers, bed.contact_radius_scale);
+        grid.build_neighbours(centers, optical.contact_radius_scale);
         grid
     }
 
     /// Calls `f(cell, image)` for every cell touched by the sphere `(c, r)`,
     /// with the image index of the sphere copy that reaches the cell.
-    fn for_cells_touching(&self, c: [f64; 3], r: f64, mut f: impl FnMut(usize, [i32; 2])) {
+    fn for_cells_touching(&self, c: Vec3, r: f64, mut f: impl FnMut(usize, [i32; 2])) {
         let [nx, ny, nz] = self.n;
         let [hx, hy, hz] = self.cell_m;
-        let x0 = ((c[0] - r) / hx).floor() as i64;
-        let x1 = ((c[0] + r) / hx).floor() as i64;
-        let y0 = ((c[1] - r) / hy).floor() as i64;
-        let y1 = ((c[1] + r) / hy).floor() as i64;
-        let z0 = (((c[2] - r - self.z_lo) / hz).floor() as i64).clamp(0, nz - 1);
-        let z1 = (((c[2] + r - self.z_lo) / hz).floor() as i64).clamp(0, nz - 1);
+        let x0 = ((c.x - r) / hx).floor() as i64;
+        let x1 = ((c.x + r) / hx).floor() as i64;
+        let y0 = ((c.y - r) / hy).floor() as i64;
+        let y1 = ((c.y + r) / hy).floor() as i64;
+        let z0 = (((c.z - r - self.z_lo) / hz).floor() as i64).clamp(0, nz - 1);
+        let z1 = (((c.z + r - self.z_lo) / hz).floor() as i64).clamp(0, nz - 1);
         for iz in z0..=z1 {
-            let bz = axis_gap(c[2], self.z_lo + iz as f64 * hz, hz);
+            let bz = axis_gap(c.z, self.z_lo + iz as f64 * hz, hz);
             for iy in y0..=y1 {
-                let by = axis_gap(c[1], iy as f64 * hy, hy);
+                let by = axis_gap(c.y, iy as f64 * hy, hy);
                 for ix in x0..=x1 {
-                    let bx = axis_gap(c[0], ix as f64 * hx, hx);
+                    let bx = axis_gap(c.x, ix as f64 * hx, hx);
                     if bx * bx + by * by + bz * bz > r * r {
                         continue;
                     }
@@ -182,7 +192,7 @@ impl GridIndex {
         }
     }
 
-    fn build_neighbours(&mut self, centers: &[[f64; 3]], contact_radius_scale: Option<f64>) {
+    fn build_neighbours(&mut self, centers: &[Vec3], contact_radius_scale: Option<f64>) {
         let [lx, ly] = self.box_m;
         let mut all: Vec<Neighbour> = Vec::new();
         for (i, ci) in centers.iter().enumerate() {
@@ -198,10 +208,9 @@ impl GridIndex {
                     if j as usize == i && img == [0, 0] {
                         continue;
                     }
-                    let cj = centers[j as usize];
-                    let off = [cj[0] + img[0] as f64 * lx - ci[0], cj[1] + img[1] as f64 * ly - ci[1], cj[2] - ci[2]];
+                    let off = image_offset(centers[j as usize], *ci, img, lx, ly);
                     let rs = ri + self.radii[j as usize];
-                    if dot(off, off) < rs * rs {
+                    if off.dot(off) < rs * rs {
                         found.push((j, img));
                     }
                 }
@@ -209,14 +218,13 @@ impl GridIndex {
             found.sort_unstable();
             found.dedup();
             for (j, img) in found {
-                let cj = centers[j as usize];
-                let offset_m = [cj[0] + img[0] as f64 * lx - ci[0], cj[1] + img[1] as f64 * ly - ci[1], cj[2] - ci[2]];
+                let offset_m = image_offset(centers[j as usize], *ci, img, lx, ly);
                 let rj = self.radii[j as usize];
                 let neck_radius2_m2 = match contact_radius_scale {
                     None => f64::INFINITY,
                     Some(scale) => {
                         // Hertz: a² = R* δ at the simulated modulus, times s² at the real one.
-                        let overlap = (ri + rj - dot(offset_m, offset_m).sqrt()).max(0.0);
+                        let overlap = (ri + rj - offset_m.norm()).max(0.0);
                         scale * scale * ri * rj / (ri + rj) * overlap
                     }
                 };
@@ -245,24 +253,24 @@ impl GridIndex {
 
     /// Centre (with the tile shift) and squared radius of the sphere of an entry.
     #[inline]
-    fn entry_sphere(&self, e: u32, shift: [f64; 3]) -> ([f64; 3], f64) {
+    fn entry_sphere(&self, e: u32, shift: [f64; 2]) -> (Vec3, f64) {
         let s = self.spheres[entry_sphere(e) as usize];
         let img = entry_image(e);
         (
-            [
-                s[0] + (img[0] as f64 * self.box_m[0] + shift[0]),
-                s[1] + (img[1] as f64 * self.box_m[1] + shift[1]),
-                s[2],
-            ],
-            s[3],
+            Vec3::new(
+                s.centre_m.x + (img[0] as f64 * self.box_m[0] + shift[0]),
+                s.centre_m.y + (img[1] as f64 * self.box_m[1] + shift[1]),
+                s.centre_m.z,
+            ),
+            s.radius2_m2,
         )
     }
 
     #[inline]
-    fn cell_entries(&self, ix: i64, iy: i64, iz: i64) -> (&[u32], [f64; 3]) {
+    fn cell_entries(&self, ix: i64, iy: i64, iz: i64) -> (&[u32], [f64; 2]) {
         let [nx, ny, _] = self.n;
         let cell = ((iz * ny + iy.rem_euclid(ny)) * nx + ix.rem_euclid(nx)) as usize;
-        let shift = [ix.div_euclid(nx) as f64 * self.box_m[0], iy.div_euclid(ny) as f64 * self.box_m[1], 0.0];
+        let shift = [ix.div_euclid(nx) as f64 * self.box_m[0], iy.div_euclid(ny) as f64 * self.box_m[1]];
         (&self.entries[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize], shift)
     }
 }
@@ -279,6 +287,13 @@ fn fast_floor(v: f64) -> i64 {
 #[inline]
 fn split_index(i: i64, n: i64) -> (i64, i64) {
     if (0..n).contains(&i) { (i, 0) } else { (i.rem_euclid(n), i.div_euclid(n)) }
+}
+
+/// `c_j + image·L − c_i`: the offset from centre `ci` to the periodic image
+/// `img` of centre `cj` (each lateral component as `(c_j + k L) − c_i`).
+#[inline]
+fn image_offset(cj: Vec3, ci: Vec3, img: [i32; 2], lx: f64, ly: f64) -> Vec3 {
+    Vec3::new(cj.x + img[0] as f64 * lx - ci.x, cj.y + img[1] as f64 * ly - ci.y, cj.z - ci.z)
 }
 
 /// Distance from `v` to the interval `[lo, lo + h]` (0 inside).
@@ -298,15 +313,15 @@ fn axis_gap(v: f64, lo: f64, h: f64) -> f64 {
 /// left and moves inward enters at `t = 0`. Uses the cancellation-free root
 /// `t₁ = c / (−b + √(b² − c))`.
 #[inline]
-fn entry_distance(o: [f64; 3], d: [f64; 3], c: [f64; 3], r2: f64) -> Option<f64> {
-    let oc = sub(o, c);
-    let b = dot(oc, d);
+fn entry_distance(o: Vec3, d: Vec3, c: Vec3, r2: f64) -> Option<f64> {
+    let oc = o - c;
+    let b = oc.dot(d);
     // Moving away from the centre: no entry whether outside or inside (the
     // common case, decided before the second dot product).
     if b >= 0.0 {
         return None;
     }
-    let cc = dot(oc, oc) - r2;
+    let cc = oc.dot(oc) - r2;
     if cc > 0.0 {
         let disc = b * b - cc;
         if disc <= 0.0 {
@@ -325,30 +340,16 @@ impl Geometry for GridIndex {
     }
 
     #[inline]
-    fn wrap(&self, p: &mut [f64; 3]) -> [f64; 3] {
-        let mut shift = [0.0; 3];
-        for k in 0..2 {
-            if !(0.0..self.box_m[k]).contains(&p[k]) {
-                let m = (p[k] / self.box_m[k]).floor();
-                shift[k] = -m * self.box_m[k];
-                p[k] += shift[k];
-            }
-        }
-        shift
+    fn wrap(&self, p: &mut Vec3) -> Vec3 {
+        self.periodic.wrap_with_shift(p)
     }
 
-    fn next_outside(
-        &self,
-        o: [f64; 3],
-        d: [f64; 3],
-        exclude: Option<(u32, [f64; 3])>,
-        ctr: &mut Counters,
-    ) -> OutsideEvent {
-        let floor_t = if d[2] < 0.0 { ((0.0 - o[2]) / d[2]).max(0.0) } else { f64::INFINITY };
-        let leave = |d: [f64; 3]| {
-            if d[2] > 0.0 {
+    fn next_outside(&self, o: Vec3, d: Vec3, exclude: Option<(u32, Vec3)>, ctr: &mut Counters) -> OutsideEvent {
+        let floor_t = if d.z < 0.0 { ((0.0 - o.z) / d.z).max(0.0) } else { f64::INFINITY };
+        let leave = |d: Vec3| {
+            if d.z > 0.0 {
                 OutsideEvent::Escape { up: true }
-            } else if d[2] < 0.0 {
+            } else if d.z < 0.0 {
                 OutsideEvent::Floor { t: floor_t }
             } else {
                 OutsideEvent::Lost
@@ -358,11 +359,11 @@ impl Geometry for GridIndex {
             return leave(d);
         }
         // Clip to the slab [z_lo, z_hi].
-        let (t0, t1) = if d[2] != 0.0 {
-            let ta = (self.z_lo - o[2]) / d[2];
-            let tb = (self.z_hi - o[2]) / d[2];
+        let (t0, t1) = if d.z != 0.0 {
+            let ta = (self.z_lo - o.z) / d.z;
+            let tb = (self.z_hi - o.z) / d.z;
             (ta.min(tb).max(0.0), ta.max(tb))
-        } else if o[2] >= self.z_lo && o[2] <= self.z_hi {
+        } else if o.z >= self.z_lo && o.z <= self.z_hi {
             (0.0, f64::INFINITY)
         } else {
             return OutsideEvent::Lost;
@@ -371,13 +372,13 @@ impl Geometry for GridIndex {
             return leave(d);
         }
         let t_limit = t1.min(floor_t);
-        let p = [o[0] + t0 * d[0], o[1] + t0 * d[1], o[2] + t0 * d[2]];
+        let p = Vec3::new(o.x + t0 * d.x, o.y + t0 * d.y, o.z + t0 * d.z);
         let [nx, ny, nz] = self.n;
         let [hx, hy, hz] = self.cell_m;
         let [lx, ly] = self.box_m;
-        let ix = fast_floor(p[0] / hx);
-        let iy = fast_floor(p[1] / hy);
-        let mut iz = fast_floor((p[2] - self.z_lo) / hz).clamp(0, nz - 1);
+        let ix = fast_floor(p.x / hx);
+        let iy = fast_floor(p.y / hy);
+        let mut iz = fast_floor((p.z - self.z_lo) / hz).clamp(0, nz - 1);
         let setup = |di: f64, pi: f64, lo: f64, h: f64| -> (i64, f64, f64) {
             if di > 0.0 {
                 (1, t0 + (lo + h - pi) / di, h / di)
@@ -387,9 +388,9 @@ impl Geometry for GridIndex {
                 (0, f64::INFINITY, f64::INFINITY)
             }
         };
-        let (sx, mut tx, dtx) = setup(d[0], p[0], ix as f64 * hx, hx);
-        let (sy, mut ty, dty) = setup(d[1], p[1], iy as f64 * hy, hy);
-        let (sz, mut tz, dtz) = setup(d[2], p[2], self.z_lo + iz as f64 * hz, hz);
+        let (sx, mut tx, dtx) = setup(d.x, p.x, ix as f64 * hx, hx);
+        let (sy, mut ty, dty) = setup(d.y, p.y, iy as f64 * hy, hy);
+        let (sz, mut tz, dtz) = setup(d.z, p.z, self.z_lo + iz as f64 * hz, hz);
         // Wrapped cell indices and tile numbers, updated incrementally.
         let (mut wx, mut kx) = split_index(ix, nx);
         let (mut wy, mut ky) = split_index(iy, ny);
@@ -407,7 +408,7 @@ impl Geometry for GridIndex {
         };
         // `best` starts at the segment limit: a candidate must beat both.
         let mut best = t_limit;
-        let mut hit: Option<(u32, [f64; 3])> = None;
+        let mut hit: Option<(u32, Vec3)> = None;
         let mut steps = 0u32;
         let mut tests = 0u64;
         loop {
@@ -419,13 +420,13 @@ impl Geometry for GridIndex {
                 let sphere = entry_sphere(e);
                 let s = &self.spheres[sphere as usize];
                 let off = offs[entry_code(e)];
-                let c = [s[0] + off[0], s[1] + off[1], s[2]];
-                if let Some(t) = entry_distance(o, d, c, s[3]) {
+                let c = Vec3::new(s.centre_m.x + off[0], s.centre_m.y + off[1], s.centre_m.z);
+                if let Some(t) = entry_distance(o, d, c, s.radius2_m2) {
                     if t < best {
                         if let Some((ex, exc)) = exclude {
                             if ex == sphere {
-                                let dc = sub(c, exc);
-                                if dot(dc, dc) < tol2 {
+                                let dc = c - exc;
+                                if dc.dot(dc) < tol2 {
                                     continue;
                                 }
                             }
@@ -486,20 +487,20 @@ impl Geometry for GridIndex {
         Some(0.0)
     }
 
-    fn locate(&self, p: [f64; 3]) -> Option<(u32, [f64; 3])> {
-        if self.entries.is_empty() || p[2] < self.z_lo || p[2] > self.z_hi {
+    fn locate(&self, p: Vec3) -> Option<(u32, Vec3)> {
+        if self.entries.is_empty() || p.z < self.z_lo || p.z > self.z_hi {
             return None;
         }
         let [_, _, nz] = self.n;
-        let ix = (p[0] / self.cell_m[0]).floor() as i64;
-        let iy = (p[1] / self.cell_m[1]).floor() as i64;
-        let iz = (((p[2] - self.z_lo) / self.cell_m[2]).floor() as i64).clamp(0, nz - 1);
+        let ix = (p.x / self.cell_m[0]).floor() as i64;
+        let iy = (p.y / self.cell_m[1]).floor() as i64;
+        let iz = (((p.z - self.z_lo) / self.cell_m[2]).floor() as i64).clamp(0, nz - 1);
         let (entries, shift) = self.cell_entries(ix, iy, iz);
-        let mut best: Option<(f64, u32, [f64; 3])> = None;
+        let mut best: Option<(f64, u32, Vec3)> = None;
         for &e in entries {
             let (c, r2) = self.entry_sphere(e, shift);
-            let v = sub(p, c);
-            let pow = dot(v, v) - r2;
+            let v = p - c;
+            let pow = v.dot(v) - r2;
             let j = entry_sphere(e);
             let better = match best {
                 None => true,
@@ -525,19 +526,19 @@ impl Geometry for SingleSphere {
         1.0
     }
 
-    fn wrap(&self, _: &mut [f64; 3]) -> [f64; 3] {
-        [0.0; 3]
+    fn wrap(&self, _: &mut Vec3) -> Vec3 {
+        Vec3::ZERO
     }
 
-    fn next_outside(&self, o: [f64; 3], d: [f64; 3], exclude: Option<(u32, [f64; 3])>, ctr: &mut Counters) -> OutsideEvent {
+    fn next_outside(&self, o: Vec3, d: Vec3, exclude: Option<(u32, Vec3)>, ctr: &mut Counters) -> OutsideEvent {
         if exclude.is_none() {
             ctr.intersection_tests += 1;
-            if let Some(t) = entry_distance(o, d, [0.0; 3], 1.0) {
-                return OutsideEvent::Hit { t, sphere: 0, center: [0.0; 3] };
+            if let Some(t) = entry_distance(o, d, Vec3::ZERO, 1.0) {
+                return OutsideEvent::Hit { t, sphere: 0, center: Vec3::ZERO };
             }
         }
         // A ray leaving a convex body never meets it again.
-        OutsideEvent::Escape { up: d[2] > 0.0 }
+        OutsideEvent::Escape { up: d.z > 0.0 }
     }
 
     fn neighbours(&self, _: u32) -> &[Neighbour] {
@@ -548,34 +549,37 @@ impl Geometry for SingleSphere {
         None
     }
 
-    fn locate(&self, p: [f64; 3]) -> Option<(u32, [f64; 3])> {
-        (dot(p, p) < 1.0).then_some((0, [0.0; 3]))
+    fn locate(&self, p: Vec3) -> Option<(u32, Vec3)> {
+        (p.dot(p) < 1.0).then_some((0, Vec3::ZERO))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::Bed;
+
+    fn v(a: [f64; 3]) -> Vec3 {
+        Vec3::from_array(a)
+    }
+
+    fn bed(centres: &[[f64; 3]], radii: &[f64], box_m: f64) -> OpticalBed {
+        let ids = (0..radii.len() as u32).collect();
+        OpticalBed::union(Bed::new(ids, centres.iter().map(|&c| v(c)).collect(), radii.to_vec(), PeriodicBox::new(box_m, box_m)).unwrap())
+    }
 
     #[test]
     fn neighbours_are_symmetric_and_include_periodic_images() {
         // Sphere 0 sits across the x = 0 boundary and overlaps sphere 1 only through
         // its periodic image; spheres 1 and 2 overlap directly; 3 touches 2 exactly.
-        let bed = Bed {
-            centers_m: vec![[0.2, 2.0, 1.0], [3.1, 2.0, 1.0], [3.1, 2.0, 2.5], [3.1, 2.0, 4.5]],
-            radii_m: vec![0.6, 0.6, 1.0, 1.0],
-            ids: vec![0, 1, 2, 3],
-            box_x_m: 4.0,
-            box_y_m: 4.0,
-            contact_radius_scale: None,
-        };
+        let bed = bed(&[[0.2, 2.0, 1.0], [3.1, 2.0, 1.0], [3.1, 2.0, 2.5], [3.1, 2.0, 4.5]], &[0.6, 0.6, 1.0, 1.0], 4.0);
         let g = GridIndex::build(&bed);
         let nb = |i: u32| g.neighbours(i).iter().map(|n| (n.sphere, n.offset_m)).collect::<Vec<_>>();
         assert_eq!(nb(0).len(), 1);
         assert_eq!(nb(0)[0].0, 1);
-        assert!((nb(0)[0].1[0] - (3.1 - 4.0 - 0.2)).abs() < 1e-12);
+        assert!((nb(0)[0].1.x - (3.1 - 4.0 - 0.2)).abs() < 1e-12);
         assert_eq!(nb(1).iter().map(|n| n.0).collect::<Vec<_>>(), vec![0, 2]);
-        assert!((nb(1)[0].1[0] - 1.1).abs() < 1e-12);
+        assert!((nb(1)[0].1.x - 1.1).abs() < 1e-12);
         assert_eq!(nb(2).iter().map(|n| n.0).collect::<Vec<_>>(), vec![1]); // touching ≠ overlapping
         assert!(nb(3).is_empty());
         assert_eq!(g.overlap_pairs(), 2);
@@ -583,33 +587,26 @@ mod tests {
 
     #[test]
     fn locate_picks_the_power_cell_and_dda_finds_the_nearest_sphere() {
-        let bed = Bed {
-            centers_m: vec![[1.0, 1.0, 1.0], [2.2, 1.0, 1.0], [5.0, 5.0, 1.0]],
-            radii_m: vec![1.0, 0.5, 1.0],
-            ids: vec![0, 1, 2],
-            box_x_m: 8.0,
-            box_y_m: 8.0,
-            contact_radius_scale: None,
-        };
+        let bed = bed(&[[1.0, 1.0, 1.0], [2.2, 1.0, 1.0], [5.0, 5.0, 1.0]], &[1.0, 0.5, 1.0], 8.0);
         let g = GridIndex::build(&bed);
         // Radical plane of 0 and 1 on the line y = z = 1: (x−1)² − 1 = (x−2.2)² − 0.25.
         let plane_x = (2.2f64 * 2.2 - 0.25 - 1.0 + 1.0) / (2.0 * 1.2);
-        assert_eq!(g.locate([plane_x - 1e-9, 1.0, 1.0]).unwrap().0, 0);
-        assert_eq!(g.locate([plane_x + 1e-9, 1.0, 1.0]).unwrap().0, 1);
-        assert_eq!(g.locate([4.0, 1.0, 1.0]), None);
+        assert_eq!(g.locate(v([plane_x - 1e-9, 1.0, 1.0])).unwrap().0, 0);
+        assert_eq!(g.locate(v([plane_x + 1e-9, 1.0, 1.0])).unwrap().0, 1);
+        assert_eq!(g.locate(v([4.0, 1.0, 1.0])), None);
         // A ray along +x from x = 6.5 crosses the boundary and enters the image of
         // sphere 0 centred at x = 9 (surface at x = 8).
         let mut c = Counters::default();
-        match g.next_outside([6.5, 1.0, 1.0], [1.0, 0.0, 0.0], None, &mut c) {
+        match g.next_outside(v([6.5, 1.0, 1.0]), v([1.0, 0.0, 0.0]), None, &mut c) {
             OutsideEvent::Hit { t, sphere, center } => {
                 assert_eq!(sphere, 0);
                 assert!((t - 1.5).abs() < 1e-12, "t = {t}");
-                assert!((center[0] - 9.0).abs() < 1e-12);
+                assert!((center.x - 9.0).abs() < 1e-12);
             }
             other => panic!("{other:?}"),
         }
         // Straight down between spheres: the substrate.
-        match g.next_outside([4.0, 1.0, 2.0], [0.0, 0.0, -1.0], None, &mut c) {
+        match g.next_outside(v([4.0, 1.0, 2.0]), v([0.0, 0.0, -1.0]), None, &mut c) {
             OutsideEvent::Floor { t } => assert!((t - 2.0).abs() < 1e-15),
             other => panic!("{other:?}"),
         }

@@ -7,13 +7,16 @@
 //!   `incidence_angle_rad` and azimuth `incidence_azimuth_rad`, is sampled on
 //!   its transverse plane and each ray is started on the horizontal plane at
 //!   the top of the bed. The beam axis meets that plane at the scan position.
-//! - **Bed** ([`Bed`]): spheres, periodic in `x` and `y` (box `Lx × Ly`), above a
-//!   substrate plane at `z = 0`. Overlapping spheres form one body: the
-//!   union, with no interface inside an overlap (sintered necks,
-//!   [`Bed::contact_radius_scale`] `= None`). For DEM contacts
-//!   (`Some(s)`) only the real Hertz contact disc is interior; the rest of the
-//!   radical plane inside the overlap is a zero-thickness air gap with two
-//!   Fresnel interfaces (see [`Bed::contact_radius_scale`]).
+//! - **Bed** ([`OpticalBed`]): the shared [`crate::geometry::Bed`] (spheres,
+//!   periodic in `x` and `y`, box `Lx × Ly`, above the floor `z = 0`, with its
+//!   vector type [`crate::geometry::Vec3`] and the wrap of
+//!   [`crate::geometry::PeriodicBox`]) and the optics of its contacts.
+//!   Overlapping spheres form one body: the union, with no interface inside
+//!   an overlap (sintered necks, [`OpticalBed::contact_radius_scale`] `=
+//!   None`). For DEM contacts (`Some(s)`) only the real Hertz contact disc is
+//!   interior; the rest of the radical plane inside the overlap is a
+//!   zero-thickness air gap with two Fresnel interfaces (see
+//!   [`OpticalBed::contact_radius_scale`]).
 //! - **Interfaces**: smooth, real index `n`. At every crossing the ray is
 //!   reflected with the unpolarised Fresnel reflectance `R = (R_s + R_p)/2`
 //!   (Born & Wolf §1.5.2; `crate::optics::fresnel`), otherwise refracted by
@@ -72,6 +75,8 @@ use std::borrow::Cow;
 
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::{Bed, BedError};
+
 pub use beam::{default_scan_spacing_m, scan_positions, scan_spacing_m, DEFAULT_SCAN_SPACING_PER_BEAM_RADIUS};
 pub use tally::{DepthBin, MapEntry, PositionSummary, ScanTally, SphereTally, TraceCounters};
 pub use tracer::{trace_scan, trace_single_sphere, Progress, RayOutcome, RayResult, Tracer};
@@ -81,19 +86,12 @@ pub use tracer::{trace_scan, trace_single_sphere, Progress, RayOutcome, RayResul
 /// (bump the stage version).
 pub const CHUNK_RAYS: u64 = 2048;
 
-/// A bed of spheres, periodic in `x` and `y`, above a substrate at `z = 0`.
+/// The bed as the tracer sees it: the shared [`Bed`] (whose particle ids
+/// key the absorption map) and the optics of the contacts of its overlaps.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Bed {
-    /// Sphere centres [m]; `x` and `y` are wrapped into the box.
-    pub centers_m: Vec<[f64; 3]>,
-    /// Sphere radii [m].
-    pub radii_m: Vec<f64>,
-    /// Particle ids (unique), used as keys of the absorption map.
-    pub ids: Vec<u32>,
-    /// Period of the box along `x` [m].
-    pub box_x_m: f64,
-    /// Period of the box along `y` [m].
-    pub box_y_m: f64,
+pub struct OpticalBed {
+    /// The spheres, their ids and the periodic box.
+    pub bed: Bed,
     /// Optical necks of overlapping spheres. `None`: the union, every point of
     /// an overlap is interior (sintered necks, synthetic beds). `Some(s)`: the
     /// overlaps are elastic contacts, and only the Hertz contact disc of
@@ -105,6 +103,46 @@ pub struct Bed {
     /// ([`crate::dem::material::real_contact_radius_from_overlap_m`]).
     #[serde(default)]
     pub contact_radius_scale: Option<f64>,
+}
+
+impl OpticalBed {
+    /// `bed` with the given optical necks (see [`OpticalBed::contact_radius_scale`]).
+    pub fn new(bed: Bed, contact_radius_scale: Option<f64>) -> Self {
+        Self { bed, contact_radius_scale }
+    }
+
+    /// `bed` as one union body per cluster of overlapping spheres (no scale).
+    pub fn union(bed: Bed) -> Self {
+        Self::new(bed, None)
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.bed.len()
+    }
+
+    /// True for a bed without particles.
+    pub fn is_empty(&self) -> bool {
+        self.bed.is_empty()
+    }
+
+    /// Checks the bed ([`Bed::validate`]: lengths, finite centres in the box
+    /// above the floor, radii > 0 with `2r < min(Lx, Ly)` so that no sphere
+    /// overlaps its own periodic image, unique ids), the grid's particle
+    /// limit, and that the contact radius scale is finite and ≥ 0.
+    pub fn validate(&self) -> Result<(), TraceError> {
+        self.bed.validate()?;
+        let n = self.bed.len();
+        if n > index::MAX_SPHERES {
+            return Err(TraceError::InvalidBed { cause: format!("{n} particles exceed the grid's limit of {}", index::MAX_SPHERES) });
+        }
+        if let Some(s) = self.contact_radius_scale {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(invalid("contact_radius_scale", s, "finite ≥ 0"));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Bulk optical properties of the particle material at the laser wavelength.
@@ -229,22 +267,15 @@ pub enum TraceError {
         /// Allowed range, in words.
         allowed: Cow<'static, str>,
     },
-    /// The bed as a whole is inconsistent (array lengths, particle count).
+    /// The bed is too large for the tracer's grid.
     #[error("invalid bed: {cause}")]
     InvalidBed {
         /// What is wrong.
         cause: String,
     },
-    /// One particle of the bed is invalid.
-    #[error("invalid bed: particle id {particle_id} (index {index}): {cause}")]
-    InvalidParticle {
-        /// Id of the offending particle (from [`Bed::ids`]).
-        particle_id: u32,
-        /// Its index in the bed arrays.
-        index: usize,
-        /// What is wrong.
-        cause: String,
-    },
+    /// The bed fails [`Bed::validate`] (the fault names the particle).
+    #[error("invalid bed: {0}")]
+    Bed(#[from] BedError),
     /// A ray produced a non-finite tally.
     #[error("non-finite ray result at beam position {position_index}, ray {ray_index}: {cause}")]
     NonFinite {
@@ -259,63 +290,6 @@ pub enum TraceError {
 
 fn invalid(key: &'static str, value: impl std::fmt::Debug, allowed: impl Into<Cow<'static, str>>) -> TraceError {
     TraceError::InvalidParam { key, value: format!("{value:?}"), allowed: allowed.into() }
-}
-
-impl Bed {
-    /// Number of particles.
-    pub fn len(&self) -> usize {
-        self.radii_m.len()
-    }
-
-    /// True for a bed without particles.
-    pub fn is_empty(&self) -> bool {
-        self.radii_m.is_empty()
-    }
-
-    /// Checks lengths, finiteness, positivity, unique ids, and that no sphere
-    /// is wide enough to overlap its own periodic image (`2r < min(Lx, Ly)`).
-    pub fn validate(&self) -> Result<(), TraceError> {
-        let bed_wide = |cause: String| Err(TraceError::InvalidBed { cause });
-        if !(self.box_x_m.is_finite() && self.box_x_m > 0.0) {
-            return Err(invalid("box_x_m", self.box_x_m, "finite > 0"));
-        }
-        if !(self.box_y_m.is_finite() && self.box_y_m > 0.0) {
-            return Err(invalid("box_y_m", self.box_y_m, "finite > 0"));
-        }
-        let n = self.radii_m.len();
-        if self.centers_m.len() != n || self.ids.len() != n {
-            return bed_wide(
-                format!("centers_m ({}), radii_m ({n}) and ids ({}) differ in length", self.centers_m.len(), self.ids.len()),
-            );
-        }
-        if n > index::MAX_SPHERES {
-            return bed_wide(format!("{n} particles exceed the grid's limit of {}", index::MAX_SPHERES));
-        }
-        let bad = |index: usize, cause: String| {
-            Err(TraceError::InvalidParticle { particle_id: self.ids[index], index, cause })
-        };
-        let lmin = self.box_x_m.min(self.box_y_m);
-        for i in 0..n {
-            let r = self.radii_m[i];
-            if !(r.is_finite() && r > 0.0) {
-                return bad(i, format!("radius {r} m is not finite > 0"));
-            }
-            if 2.0 * r >= lmin {
-                return bad(i, format!("diameter {} m is not below the box period {lmin} m", 2.0 * r));
-            }
-            if self.centers_m[i].iter().any(|v| !v.is_finite()) {
-                return bad(i, format!("centre {:?} is not finite", self.centers_m[i]));
-            }
-        }
-        let mut ids: Vec<(u32, usize)> = self.ids.iter().copied().zip(0..).collect();
-        ids.sort_unstable();
-        for w in ids.windows(2) {
-            if w[0].0 == w[1].0 {
-                return bad(w[1].1, format!("duplicate particle id {}", w[0].0));
-            }
-        }
-        Ok(())
-    }
 }
 
 impl MediumOptics {
@@ -457,22 +431,28 @@ mod tests {
 
     #[test]
     fn bed_validation() {
-        let mut bed = Bed {
-            centers_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.0]],
-            radii_m: vec![1.0, 1.0],
+        use crate::geometry::{ParticleFault, PeriodicBox, Vec3};
+        let mut bed = OpticalBed::union(Bed {
             ids: vec![3, 3],
-            box_x_m: 10.0,
-            box_y_m: 10.0,
-            contact_radius_scale: None,
-        };
-        assert!(matches!(bed.validate(), Err(TraceError::InvalidParticle { particle_id: 3, index: 1, .. })));
-        bed.ids[1] = 4;
+            centres_m: vec![Vec3::new(0.0, 0.0, 1.0), Vec3::new(2.0, 0.0, 1.0)],
+            radii_m: vec![1.0, 1.0],
+            periodic: PeriodicBox::new(10.0, 10.0),
+        });
+        assert!(matches!(
+            bed.validate(),
+            Err(TraceError::Bed(BedError::Particle { particle_id: 3, index: 1, fault: ParticleFault::DuplicateId }))
+        ));
+        bed.bed.ids[1] = 4;
         bed.validate().unwrap();
-        bed.radii_m[1] = 5.0;
+        bed.bed.radii_m[1] = 5.0;
         let e = bed.validate().unwrap_err();
-        assert!(matches!(e, TraceError::InvalidParticle { particle_id: 4, index: 1, .. }), "{e:?}");
+        assert!(matches!(e, TraceError::Bed(BedError::Particle { particle_id: 4, index: 1, .. })), "{e:?}");
         assert!(e.to_string().contains("particle id 4 (index 1)"), "{e}");
-        bed.radii_m.pop();
-        assert!(matches!(bed.validate(), Err(TraceError::InvalidBed { .. })));
+        bed.bed.radii_m[1] = 1.0;
+        bed.contact_radius_scale = Some(f64::NAN);
+        assert!(matches!(bed.validate(), Err(TraceError::InvalidParam { key: "contact_radius_scale", .. })));
+        bed.contact_radius_scale = None;
+        bed.bed.radii_m.pop();
+        assert!(matches!(bed.validate(), Err(TraceError::Bed(BedError::LengthMismatch { .. }))));
     }
 }

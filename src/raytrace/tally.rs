@@ -10,7 +10,7 @@ use super::tracer::{Counters, RayOutcome, Segment, Sink};
 pub struct MapEntry {
     /// Beam position index.
     pub position_index: u32,
-    /// Particle id (from [`super::Bed::ids`]).
+    /// Particle id (from [`crate::geometry::Bed::ids`]).
     pub particle_id: u32,
     /// Fraction of the beam power at this position absorbed by the particle.
     pub absorbed_fraction: f64,

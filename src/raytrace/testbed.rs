@@ -8,10 +8,10 @@
 //!   isotropic and has no lattice channels.
 //! - [`simple_cubic_bed`]: a simple cubic lattice, for exact geometric cases.
 
-use crate::geometry::{PeriodicBox, SphereInsertion, Vec3};
+use crate::geometry::{Bed, PeriodicBox, SphereInsertion, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::Bed;
+use super::OpticalBed;
 use crate::rng;
 
 /// Parameters of a random-sequential-addition bed.
@@ -38,14 +38,19 @@ pub struct RsaBedParams {
 /// Solid fraction `Σ (4/3)π r³ / (Lx Ly H)` of `bed` over a layer of height `height_m`.
 pub fn solid_fraction(bed: &Bed, height_m: f64) -> f64 {
     let v: f64 = bed.radii_m.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum();
-    v / (bed.box_x_m * bed.box_y_m * height_m)
+    v / (bed.periodic.box_x_m * bed.periodic.box_y_m * height_m)
 }
 
 /// A bed of non-overlapping spheres by random sequential addition: attempt
 /// `k` draws the radius and the centre from its own stream and keeps the
 /// sphere where it fits ([`SphereInsertion`], shared with the `pack`
 /// insertion column), until the target solid fraction or `max_attempts`.
-pub fn random_sequential_addition(p: &RsaBedParams) -> Bed {
+/// The bed has no overlaps, so it is returned as a union ([`OpticalBed::union`]).
+///
+/// # Panics
+/// If the parameters give an invalid bed (a box period not > 0, or a
+/// diameter not below it): these are test beds from fixed parameters.
+pub fn random_sequential_addition(p: &RsaBedParams) -> OpticalBed {
     let r_max = p.radius_m * (1.0 + p.radius_spread);
     let mut spheres = SphereInsertion::new(PeriodicBox::new(p.box_x_m, p.box_y_m), 2.0 * r_max);
     let target_volume = p.target_solid_fraction * p.box_x_m * p.box_y_m * p.height_m;
@@ -65,35 +70,33 @@ pub fn random_sequential_addition(p: &RsaBedParams) -> Bed {
         }
     }
     let (centres, radii_m) = spheres.into_spheres();
-    Bed {
-        box_x_m: p.box_x_m,
-        box_y_m: p.box_y_m,
-        ids: (0..radii_m.len() as u32).collect(),
-        centers_m: centres.iter().map(|c| c.to_array()).collect(),
-        radii_m,
-        ..Default::default()
-    }
+    let ids = (0..radii_m.len() as u32).collect();
+    OpticalBed::union(Bed::wrapped(ids, centres, radii_m, PeriodicBox::new(p.box_x_m, p.box_y_m)).expect("valid test-bed parameters"))
 }
 
 /// A simple cubic lattice of `nx × ny × layers` spheres of radius `radius_m`
 /// with centre spacing `spacing_m`, the lowest layer resting on `z = 0`; the box
 /// is `nx·s × ny·s`. Ids are the indices.
-pub fn simple_cubic_bed(nx: usize, ny: usize, layers: usize, radius_m: f64, spacing_m: f64) -> Bed {
-    let mut bed = Bed { box_x_m: nx as f64 * spacing_m, box_y_m: ny as f64 * spacing_m, ..Default::default() };
+///
+/// # Panics
+/// If the parameters give an invalid bed (see [`random_sequential_addition`]).
+pub fn simple_cubic_bed(nx: usize, ny: usize, layers: usize, radius_m: f64, spacing_m: f64) -> OpticalBed {
+    let mut bed = Bed { periodic: PeriodicBox::new(nx as f64 * spacing_m, ny as f64 * spacing_m), ..Default::default() };
     for k in 0..layers {
         for j in 0..ny {
             for i in 0..nx {
                 bed.ids.push(bed.radii_m.len() as u32);
-                bed.centers_m.push([
+                bed.centres_m.push(Vec3::new(
                     (i as f64 + 0.5) * spacing_m,
                     (j as f64 + 0.5) * spacing_m,
                     radius_m + k as f64 * spacing_m,
-                ]);
+                ));
                 bed.radii_m.push(radius_m);
             }
         }
     }
-    bed
+    bed.validate().expect("valid test-bed parameters");
+    OpticalBed::union(bed)
 }
 
 #[cfg(test)]
@@ -112,23 +115,19 @@ mod tests {
             max_attempts: 200_000,
             seed: 4,
         };
-        let bed = random_sequential_addition(&p);
-        bed.validate().unwrap();
-        let phi = solid_fraction(&bed, p.height_m);
+        let optical = random_sequential_addition(&p);
+        optical.validate().unwrap();
+        let bed = &optical.bed;
+        let phi = solid_fraction(bed, p.height_m);
         assert!((0.3..0.31).contains(&phi), "φ = {phi}");
         for i in 0..bed.len() {
             for j in 0..i {
-                let (a, b) = (bed.centers_m[i], bed.centers_m[j]);
-                let mut dx = a[0] - b[0];
-                let mut dy = a[1] - b[1];
-                dx = crate::geometry::min_image_coord(dx, 1.0);
-                dy = crate::geometry::min_image_coord(dy, 1.0);
-                let dz = a[2] - b[2];
+                let d = bed.periodic.separation(bed.centres_m[i], bed.centres_m[j]);
                 let rs = bed.radii_m[i] + bed.radii_m[j];
-                assert!(dx * dx + dy * dy + dz * dz >= rs * rs, "{i} {j}");
+                assert!(d.norm2() >= rs * rs, "{i} {j}");
             }
-            assert!(bed.centers_m[i][2] >= bed.radii_m[i] && bed.centers_m[i][2] <= p.height_m - bed.radii_m[i]);
+            assert!(bed.centres_m[i].z >= bed.radii_m[i] && bed.centres_m[i].z <= p.height_m - bed.radii_m[i]);
         }
-        assert_eq!(bed, random_sequential_addition(&p));
+        assert_eq!(optical, random_sequential_addition(&p));
     }
 }

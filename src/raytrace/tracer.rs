@@ -9,7 +9,8 @@ use super::tally::{
     reduce_position, ChunkAccum, DepthBins, Moments, PositionContext, PositionPartial, ScanTally, SphereTally,
     TraceCounters,
 };
-use super::{Bed, MediumOptics, Substrate, TraceError, TraceParams, CHUNK_RAYS, MAX_RAYS_PER_POSITION};
+use super::{MediumOptics, OpticalBed, Substrate, TraceError, TraceParams, CHUNK_RAYS, MAX_RAYS_PER_POSITION};
+use crate::geometry::Vec3;
 
 /// Ray chunks traced (in parallel) before their accumulators are added: at
 /// most this many per-particle accumulators are alive at once.
@@ -23,27 +24,6 @@ pub const RAY_DOMAIN: &str = "absorb";
 /// RNG domain of [`trace_single_sphere`]: ray `i` uses `(seed, "absorb/sphere", 0, i)`.
 pub const SPHERE_DOMAIN: &str = "absorb/sphere";
 
-#[inline]
-pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-#[inline]
-pub(crate) fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-#[inline]
-fn axpy(a: f64, x: [f64; 3], y: [f64; 3]) -> [f64; 3] {
-    [a * x[0] + y[0], a * x[1] + y[1], a * x[2] + y[2]]
-}
-#[inline]
-fn normalize(v: [f64; 3]) -> [f64; 3] {
-    let l = dot(v, v).sqrt();
-    [v[0] / l, v[1] / l, v[2] / l]
-}
 
 /// Work counters of a trace (for benchmarks; integers, so order-independent).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -59,11 +39,11 @@ pub(crate) struct Counters {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Neighbour {
     pub sphere: u32,
-    pub offset_m: [f64; 3],
+    pub offset_m: Vec3,
     pub radius_m: f64,
     /// Squared radius of the optical neck on the radical plane, about the
     /// axis through the centres; `INFINITY` for the union
-    /// ([`Bed::contact_radius_scale`]).
+    /// ([`OpticalBed::contact_radius_scale`]).
     pub neck_radius2_m2: f64,
 }
 
@@ -71,7 +51,7 @@ pub(crate) struct Neighbour {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum OutsideEvent {
     /// Enters sphere `sphere` (image centred at `center`) at distance `t`.
-    Hit { t: f64, sphere: u32, center: [f64; 3] },
+    Hit { t: f64, sphere: u32, center: Vec3 },
     /// Leaves the domain: upward (`up`, reflected) or downward to free space.
     Escape { up: bool },
     /// Reaches the substrate plane at distance `t`.
@@ -85,17 +65,16 @@ pub(crate) enum OutsideEvent {
 pub(crate) trait Geometry: Sync {
     fn radius(&self, sphere: u32) -> f64;
     /// Wraps `p` into the primary periodic cell; returns the shift added.
-    fn wrap(&self, p: &mut [f64; 3]) -> [f64; 3];
+    fn wrap(&self, p: &mut Vec3) -> Vec3;
     /// Nearest event of a ray outside the particles from `o` along `d`,
     /// ignoring the image `exclude` (the sphere the ray has just left).
-    fn next_outside(&self, o: [f64; 3], d: [f64; 3], exclude: Option<(u32, [f64; 3])>, ctr: &mut Counters)
-    -> OutsideEvent;
+    fn next_outside(&self, o: Vec3, d: Vec3, exclude: Option<(u32, Vec3)>, ctr: &mut Counters) -> OutsideEvent;
     /// Spheres overlapping `sphere` (periodic images included).
     fn neighbours(&self, sphere: u32) -> &[Neighbour];
     /// Height of the substrate plane, if any.
     fn floor_z(&self) -> Option<f64>;
     /// The sphere whose power cell contains `p`, if `p` lies inside a particle.
-    fn locate(&self, p: [f64; 3]) -> Option<(u32, [f64; 3])>;
+    fn locate(&self, p: Vec3) -> Option<(u32, Vec3)>;
 }
 
 /// One straight path segment inside a particle, as seen by a [`Sink`].
@@ -122,9 +101,9 @@ pub(crate) trait Sink {
 /// its image) containing the origin, if any.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct RayStart {
-    pub origin: [f64; 3],
-    pub dir: [f64; 3],
-    pub inside: Option<(u32, [f64; 3])>,
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub inside: Option<(u32, Vec3)>,
 }
 
 /// Per-ray energy split (each term a fraction of the ray's initial weight 1).
@@ -170,8 +149,8 @@ pub(crate) struct Kernel<'g, G, P> {
 
 #[derive(Clone, Copy)]
 enum Medium {
-    Outside { last: Option<(u32, [f64; 3])> },
-    Inside { sphere: u32, center: [f64; 3] },
+    Outside { last: Option<(u32, Vec3)> },
+    Inside { sphere: u32, center: Vec3 },
 }
 
 #[derive(Clone, Copy)]
@@ -209,7 +188,7 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                 Medium::Outside { mut last } => {
                     let shift = self.geom.wrap(&mut o);
                     if let Some((_, c)) = last.as_mut() {
-                        *c = add(*c, shift);
+                        *c = *c + shift;
                     }
                     ctr.segments += 1;
                     match self.geom.next_outside(o, d, last, ctr) {
@@ -226,9 +205,9 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                             break;
                         }
                         OutsideEvent::Floor { t } => {
-                            o = axpy(t, d, o);
+                            o = o.axpy(t, d);
                             if let Some(zf) = floor {
-                                o[2] = zf;
+                                o.z = zf;
                             }
                             out.events += 1;
                             if !self.substrate_bounce(&mut d, &mut w, &mut out) {
@@ -237,23 +216,23 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                             medium = Medium::Outside { last: None };
                         }
                         OutsideEvent::Hit { t, sphere, center } => {
-                            o = axpy(t, d, o);
+                            o = o.axpy(t, d);
                             out.events += 1;
-                            let nrm = normalize(sub(o, center));
-                            let cos_i = (-dot(d, nrm)).clamp(0.0, 1.0);
+                            let nrm = (o - center).normalized_div();
+                            let cos_i = (-d.dot(nrm)).clamp(0.0, 1.0);
                             let fr = reflectance(1.0, self.n, cos_i);
                             let refl = fr.unpolarized();
                             match fr.cos_t {
                                 Some(cos_t) if rng.uniform() >= refl => {
                                     let eta = 1.0 / self.n;
-                                    d = normalize(axpy(eta * cos_i - cos_t, nrm, [eta * d[0], eta * d[1], eta * d[2]]));
+                                    d = (eta * d).axpy(eta * cos_i - cos_t, nrm).normalized_div();
                                     medium = Medium::Inside { sphere, center };
                                     if scattering {
                                         tau = -libm::log(rng.uniform_open0());
                                     }
                                 }
                                 _ => {
-                                    d = normalize(axpy(2.0 * cos_i, nrm, d));
+                                    d = d.axpy(2.0 * cos_i, nrm).normalized_div();
                                     medium = Medium::Outside { last: Some((sphere, center)) };
                                 }
                             }
@@ -263,9 +242,9 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                 Medium::Inside { sphere, center } => {
                     ctr.segments += 1;
                     let r = self.geom.radius(sphere);
-                    let oc = sub(o, center);
-                    let b = dot(oc, d);
-                    let cc = dot(oc, oc) - r * r;
+                    let oc = o - center;
+                    let b = oc.dot(d);
+                    let cc = oc.dot(oc) - r * r;
                     let sq = (b * b - cc).max(0.0).sqrt();
                     // Far root of |o + t d − c| = r, in cancellation-free form.
                     let mut t_ev = if b <= 0.0 {
@@ -278,11 +257,11 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                     let mut kind = InsideEvent::Exit;
                     let nbs = self.geom.neighbours(sphere);
                     for (k, nb) in nbs.iter().enumerate() {
-                        let toward = dot(d, nb.offset_m);
+                        let toward = d.dot(nb.offset_m);
                         if toward > 0.0 {
                             // π_i − π_j is linear along the ray with slope 2 d·(c_j − c_i).
-                            let oj = sub(oc, nb.offset_m);
-                            let pow_j = dot(oj, oj) - nb.radius_m * nb.radius_m;
+                            let oj = oc - nb.offset_m;
+                            let pow_j = oj.dot(oj) - nb.radius_m * nb.radius_m;
                             let t = ((pow_j - cc) / (2.0 * toward)).max(0.0);
                             if t < t_ev {
                                 t_ev = t;
@@ -291,8 +270,8 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                         }
                     }
                     if let Some(zf) = floor {
-                        if d[2] < 0.0 {
-                            let t = ((zf - o[2]) / d[2]).max(0.0);
+                        if d.z < 0.0 {
+                            let t = ((zf - o.z) / d.z).max(0.0);
                             if t < t_ev {
                                 t_ev = t;
                                 kind = InsideEvent::Floor;
@@ -307,13 +286,13 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                         }
                     }
                     // Beer–Lambert along the segment.
-                    let z0 = o[2];
-                    o = axpy(t_ev, d, o);
+                    let z0 = o.z;
+                    o = o.axpy(t_ev, d);
                     let alpha_len = self.alpha_per_m * t_ev;
                     let w1 = w * libm::exp(-alpha_len);
                     let dep = w - w1;
                     if dep > 0.0 {
-                        sink.deposit(sphere, Segment { w0: w, dep, z0_m: z0, z1_m: o[2], alpha_len });
+                        sink.deposit(sphere, Segment { w0: w, dep, z0_m: z0, z1_m: o.z, alpha_len });
                         out.absorbed += dep;
                     }
                     w = w1;
@@ -330,42 +309,38 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                         }
                         InsideEvent::Switch(k) => {
                             let nb = nbs[k];
-                            if nb.neck_radius2_m2 == f64::INFINITY || gap_passes(self.n, sub(o, center), nb, &mut d, rng) {
-                                medium = Medium::Inside { sphere: nb.sphere, center: add(center, nb.offset_m) };
+                            if nb.neck_radius2_m2 == f64::INFINITY || gap_passes(self.n, o - center, nb, &mut d, rng) {
+                                medium = Medium::Inside { sphere: nb.sphere, center: center + nb.offset_m };
                             }
                         }
                         InsideEvent::Floor => {
                             if let Some(zf) = floor {
-                                o[2] = zf;
+                                o.z = zf;
                             }
                             if !self.substrate_bounce(&mut d, &mut w, &mut out) {
                                 break;
                             }
                         }
                         InsideEvent::Exit => {
-                            if let Some(k) = rim_owner(sub(o, center), r, nbs) {
+                            if let Some(k) = rim_owner(o - center, r, nbs) {
                                 // The exit point lies inside an overlapping neighbour (at an
                                 // overlap rim, through rounding): not a surface of the
                                 // union, so no interface; go on in the owning power cell.
                                 let nb = nbs[k];
-                                medium = Medium::Inside { sphere: nb.sphere, center: add(center, nb.offset_m) };
+                                medium = Medium::Inside { sphere: nb.sphere, center: center + nb.offset_m };
                             } else {
-                                let nrm = normalize(sub(o, center));
-                                let cos_i = dot(d, nrm).clamp(0.0, 1.0);
+                                let nrm = (o - center).normalized_div();
+                                let cos_i = d.dot(nrm).clamp(0.0, 1.0);
                                 let fr = reflectance(self.n, 1.0, cos_i);
                                 let refl = fr.unpolarized();
                                 match fr.cos_t {
                                     Some(cos_t) if rng.uniform() >= refl => {
                                         let eta = self.n;
-                                        d = normalize(axpy(
-                                            -(eta * cos_i - cos_t),
-                                            nrm,
-                                            [eta * d[0], eta * d[1], eta * d[2]],
-                                        ));
+                                        d = (eta * d).axpy(-(eta * cos_i - cos_t), nrm).normalized_div();
                                         out.exited_particle_weight += w;
                                         medium = Medium::Outside { last: Some((sphere, center)) };
                                     }
-                                    _ => d = normalize(axpy(-2.0 * cos_i, nrm, d)),
+                                    _ => d = d.axpy(-2.0 * cos_i, nrm).normalized_div(),
                                 }
                             }
                         }
@@ -389,7 +364,7 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
     }
 
     /// Substrate interaction at the plane; returns whether the ray goes on.
-    fn substrate_bounce(&self, d: &mut [f64; 3], w: &mut f64, out: &mut RayOutcome) -> bool {
+    fn substrate_bounce(&self, d: &mut Vec3, w: &mut f64, out: &mut RayOutcome) -> bool {
         match self.substrate {
             Substrate::Absorbing | Substrate::Transparent => {
                 out.transmitted += *w;
@@ -399,7 +374,7 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
                 let kept = *w * self.substrate_reflectance;
                 out.transmitted += *w - kept;
                 *w = kept;
-                d[2] = d[2].abs();
+                d.z = d.z.abs();
                 kept > 0.0
             }
         }
@@ -420,21 +395,21 @@ impl<G: Geometry, P: PhaseFunction> Kernel<'_, G, P> {
 /// thinner than the overlap (≪ λ at 10.6 µm), so this is the geometric-optics
 /// limit, which ignores frustrated total reflection across the gap.
 #[inline]
-fn gap_passes(n: f64, oc: [f64; 3], nb: Neighbour, d: &mut [f64; 3], rng: &mut Rng) -> bool {
-    let l2 = dot(nb.offset_m, nb.offset_m);
-    let along = dot(oc, nb.offset_m);
-    let rho2 = dot(oc, oc) - along * along / l2;
+fn gap_passes(n: f64, oc: Vec3, nb: Neighbour, d: &mut Vec3, rng: &mut Rng) -> bool {
+    let l2 = nb.offset_m.dot(nb.offset_m);
+    let along = oc.dot(nb.offset_m);
+    let rho2 = oc.dot(oc) - along * along / l2;
     if rho2 <= nb.neck_radius2_m2 {
         return true;
     }
-    let u = normalize(nb.offset_m);
-    let cos_i = dot(*d, u).clamp(0.0, 1.0);
+    let u = nb.offset_m.normalized_div();
+    let cos_i = d.dot(u).clamp(0.0, 1.0);
     let fr = reflectance(n, 1.0, cos_i);
     let r = fr.unpolarized();
     if fr.cos_t.is_some() && rng.uniform() < (1.0 - r) / (1.0 + r) {
         return true;
     }
-    *d = normalize(axpy(-2.0 * cos_i, u, *d));
+    *d = d.axpy(-2.0 * cos_i, u).normalized_div();
     false
 }
 
@@ -447,12 +422,12 @@ fn gap_passes(n: f64, oc: [f64; 3], nb: Neighbour, d: &mut [f64; 3], rng: &mut R
 /// the rounding at overlap rims, which would otherwise let the ray skip the
 /// neighbour's material.
 #[inline]
-fn rim_owner(oc: [f64; 3], r: f64, nbs: &[Neighbour]) -> Option<usize> {
-    let mut best = (dot(oc, oc) - r * r).min(0.0);
+fn rim_owner(oc: Vec3, r: f64, nbs: &[Neighbour]) -> Option<usize> {
+    let mut best = (oc.dot(oc) - r * r).min(0.0);
     let mut owner = None;
     for (k, nb) in nbs.iter().enumerate() {
-        let oj = sub(oc, nb.offset_m);
-        let pow_j = dot(oj, oj) - nb.radius_m * nb.radius_m;
+        let oj = oc - nb.offset_m;
+        let pow_j = oj.dot(oj) - nb.radius_m * nb.radius_m;
         if pow_j < best {
             best = pow_j;
             owner = Some(k);
@@ -494,7 +469,7 @@ pub const MAX_DEPTH_BINS: usize = 100_000;
 
 /// A bed prepared for tracing: validated inputs plus the spatial index.
 pub struct Tracer<'a> {
-    bed: &'a Bed,
+    bed: &'a OpticalBed,
     params: TraceParams,
     optics: MediumOptics,
     index: GridIndex,
@@ -502,7 +477,7 @@ pub struct Tracer<'a> {
 
 impl<'a> Tracer<'a> {
     /// Validates the inputs and builds the grid index of the bed.
-    pub fn new(bed: &'a Bed, optics: &MediumOptics, params: &TraceParams) -> Result<Self, TraceError> {
+    pub fn new(bed: &'a OpticalBed, optics: &MediumOptics, params: &TraceParams) -> Result<Self, TraceError> {
         bed.validate()?;
         optics.validate()?;
         params.validate()?;
@@ -542,16 +517,17 @@ impl<'a> Tracer<'a> {
     /// Traces one ray from an arbitrary point (inside a particle or not) along
     /// `dir` (normalised here), drawing from `(seed, "absorb/ray", 0,
     /// ray_index)`. For tests of hard cases.
-    pub fn trace_ray(&self, origin_m: [f64; 3], dir: [f64; 3], ray_index: u64) -> Result<RayResult, TraceError> {
-        let l2 = dot(dir, dir);
-        if !(l2.is_finite() && l2 > 0.0) || origin_m.iter().any(|v| !v.is_finite()) {
+    pub fn trace_ray(&self, origin_m: impl Into<Vec3>, dir: impl Into<Vec3>, ray_index: u64) -> Result<RayResult, TraceError> {
+        let (origin_m, dir): (Vec3, Vec3) = (origin_m.into(), dir.into());
+        let l2 = dir.dot(dir);
+        if !(l2.is_finite() && l2 > 0.0) || !origin_m.is_finite() {
             return Err(TraceError::InvalidParam {
                 key: "dir",
                 value: format!("{origin_m:?} {dir:?}"),
                 allowed: "finite origin and non-zero finite direction".into(),
             });
         }
-        let d = normalize(dir);
+        let d = dir.normalized_div();
         let mut o = origin_m;
         self.index.wrap(&mut o);
         let inside = self.index.locate(o);
@@ -564,9 +540,10 @@ impl<'a> Tracer<'a> {
         }
         let mut deposits: Vec<(u32, f64)> = Vec::new();
         let mut raw = sink.deposits;
-        raw.sort_by_key(|&(s, _)| self.bed.ids[s as usize]);
+        let ids = &self.bed.bed.ids;
+        raw.sort_by_key(|&(s, _)| ids[s as usize]);
         for (s, v) in raw {
-            let id = self.bed.ids[s as usize];
+            let id = ids[s as usize];
             match deposits.last_mut() {
                 Some((last, acc)) if *last == id => *acc += v,
                 _ => deposits.push((id, v)),
@@ -622,7 +599,7 @@ impl<'a> Tracer<'a> {
                     partial.add_chunk(chunk?);
                 }
             }
-            let ctx = PositionContext { index: p as u32, xy_m: xy, rays, ids: &self.bed.ids, bins: &depth };
+            let ctx = PositionContext { index: p as u32, xy_m: xy, rays, ids: &self.bed.bed.ids, bins: &depth };
             reduce_position(&mut tally, &ctx, partial);
             progress(Progress { positions_done: p + 1, positions_total: positions.len() });
         }
@@ -632,7 +609,7 @@ impl<'a> Tracer<'a> {
 
 /// Traces the scan of `params` over `bed` (see the module documentation).
 pub fn trace_scan(
-    bed: &Bed,
+    bed: &OpticalBed,
     optics: &MediumOptics,
     params: &TraceParams,
     progress: &mut dyn FnMut(Progress),
@@ -682,8 +659,8 @@ pub fn trace_single_sphere(n: f64, alpha_radius: f64, rays: u64, seed: u64) -> R
                 let mut rng = family.stream(i);
                 let rho = rng.uniform().sqrt();
                 let phi = 2.0 * std::f64::consts::PI * rng.uniform();
-                let o = [rho * libm::cos(phi), rho * libm::sin(phi), 2.0];
-                let start = RayStart { origin: o, dir: [0.0, 0.0, -1.0], inside: None };
+                let o = Vec3::new(rho * libm::cos(phi), rho * libm::sin(phi), 2.0);
+                let start = RayStart { origin: o, dir: Vec3::new(0.0, 0.0, -1.0), inside: None };
                 let out = kernel.trace(start, &mut rng, &mut sink, &mut ctr);
                 if !out.is_finite() {
                     return Err(TraceError::NonFinite { position_index: 0, ray_index: i, cause: format!("{out:?}") });
@@ -709,7 +686,12 @@ impl Sink for NullSink {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::{Bed, PeriodicBox};
     use crate::raytrace::testbed::simple_cubic_bed;
+
+    fn v(a: [f64; 3]) -> Vec3 {
+        Vec3::from_array(a)
+    }
 
     #[test]
     fn opaque_particles_never_release_light_once_entered() {
@@ -722,7 +704,7 @@ mod tests {
         for k in 0..2000u64 {
             let x = 0.1 + 6.0 * (k as f64 * 0.618_033_988_75).fract();
             let y = 0.1 + 6.0 * (k as f64 * 0.414_213_562_37).fract();
-            let r = tr.trace_ray([x, y, 7.0], [0.2, -0.1, -1.0], k).unwrap();
+            let r = tr.trace_ray(v([x, y, 7.0]), v([0.2, -0.1, -1.0]), k).unwrap();
             exited += r.outcome.exited_particle_weight;
             absorbed += r.outcome.absorbed;
         }
@@ -731,7 +713,7 @@ mod tests {
         // Weakly absorbing particles do release light.
         let weak = MediumOptics { absorption_coeff_per_m: 0.1, ..optics };
         let tr = Tracer::new(&bed, &weak, &params).unwrap();
-        let r = tr.trace_ray([3.075, 3.075, 7.0], [0.0, 0.0, -1.0], 0).unwrap();
+        let r = tr.trace_ray(v([3.075, 3.075, 7.0]), v([0.0, 0.0, -1.0]), 0).unwrap();
         assert!(r.outcome.exited_particle_weight > 0.5);
     }
 
@@ -745,14 +727,10 @@ mod tests {
         // overlap rims, here with a macroscopic margin. Index-matched (n = 1), the
         // ray must cross j's material down to its surface at z = 1 − √0.51 with
         // Beer–Lambert, then reach the absorbing substrate.
-        let bed = Bed {
-            centers_m: vec![[5.0, 5.0, 1.0], [6.5, 5.0, 1.0]],
-            radii_m: vec![1.0, 1.0],
-            ids: vec![10, 20],
-            box_x_m: 10.0,
-            box_y_m: 10.0,
-            contact_radius_scale: None,
-        };
+        let bed = OpticalBed::union(
+            Bed::new(vec![10, 20], vec![v([5.0, 5.0, 1.0]), v([6.5, 5.0, 1.0])], vec![1.0, 1.0], PeriodicBox::new(10.0, 10.0))
+                .unwrap(),
+        );
         let geom = GridIndex::build(&bed);
         let alpha = 0.9;
         let kernel = Kernel {
@@ -769,7 +747,7 @@ mod tests {
         let mut sink = RaySink { deposits: Vec::new() };
         let mut ctr = Counters::default();
         let mut rng = crate::rng::stream(1, "absorb/test", 0, 0);
-        let start = RayStart { origin: [5.8, 5.0, 1.0], dir: [0.0, 0.0, -1.0], inside: Some((0, [5.0, 5.0, 1.0])) };
+        let start = RayStart { origin: v([5.8, 5.0, 1.0]), dir: v([0.0, 0.0, -1.0]), inside: Some((0, v([5.0, 5.0, 1.0]))) };
         let out = kernel.trace(start, &mut rng, &mut sink, &mut ctr);
         let (l_i, l_j) = (0.6f64, 0.4 - (1.0 - 0.51f64.sqrt()));
         let a_i = 1.0 - libm::exp(-alpha * l_i);
@@ -798,10 +776,10 @@ mod tests {
         let off = Tracer::new(&bed, &cloudy, &TraceParams { scattering: false, ..params.clone() }).unwrap();
         let (mut ea, mut eb) = (0u64, 0u64);
         for k in 0..200 {
-            let o = [1.3, 0.7, 5.0];
-            let ra = a.trace_ray(o, [0.0, 0.0, -1.0], k).unwrap();
-            let rb = b.trace_ray(o, [0.0, 0.0, -1.0], k).unwrap();
-            let roff = off.trace_ray(o, [0.0, 0.0, -1.0], k).unwrap();
+            let (o, down) = (v([1.3, 0.7, 5.0]), v([0.0, 0.0, -1.0]));
+            let ra = a.trace_ray(o, down, k).unwrap();
+            let rb = b.trace_ray(o, down, k).unwrap();
+            let roff = off.trace_ray(o, down, k).unwrap();
             assert_eq!(ra, roff, "scattering off must ignore σ_s");
             ea += ra.outcome.events as u64;
             eb += rb.outcome.events as u64;
@@ -826,14 +804,11 @@ mod tests {
         let f = 4.0 / 3.0 * es(e_c) * r_eff.sqrt() * delta.powf(1.5);
         let a_real = crate::dem::material::hertz_contact_radius_m(f, r_eff, es(e));
         let scale = crate::dem::material::real_contact_radius_from_overlap_m(1.0, 1.0, e_c, e);
-        let bed = Bed {
-            centers_m: vec![[1e-4, 1e-4, 5e-5], [1e-4, 1e-4, 5e-5 + 2.0 * r - delta]],
-            radii_m: vec![r, r],
-            ids: vec![0, 1],
-            box_x_m: 2e-4,
-            box_y_m: 2e-4,
-            contact_radius_scale: Some(scale),
-        };
+        let bed = OpticalBed::new(
+            Bed::new(vec![0, 1], vec![v([1e-4, 1e-4, 5e-5]), v([1e-4, 1e-4, 5e-5 + 2.0 * r - delta])], vec![r, r], PeriodicBox::new(2e-4, 2e-4))
+                .unwrap(),
+            Some(scale),
+        );
         let g = GridIndex::build(&bed);
         let nb = g.neighbours(0)[0];
         assert!((nb.neck_radius2_m2.sqrt() / a_real - 1.0).abs() < 1e-9, "{} vs {a_real}", nb.neck_radius2_m2.sqrt());
@@ -841,7 +816,7 @@ mod tests {
         let a_soft = (r_eff * delta).sqrt();
         assert!((a_soft / a_real - (e / e_c).powf(1.0 / 3.0)).abs() < 1e-6);
         // The union (no scale) keeps the whole intersection circle.
-        let union = GridIndex::build(&Bed { contact_radius_scale: None, ..bed.clone() });
+        let union = GridIndex::build(&OpticalBed { contact_radius_scale: None, ..bed.clone() });
         assert_eq!(union.neighbours(0)[0].neck_radius2_m2, f64::INFINITY);
         // Rays along the axis: inside the disc every ray passes without an
         // interface; just outside it the gap passes (1 − R)/(1 + R) with the
@@ -853,12 +828,12 @@ mod tests {
             let rays = 20_000;
             let mut passed = 0;
             for _ in 0..rays {
-                let mut d = [0.0, 0.0, 1.0];
-                if gap_passes(n, [rho, 0.0, plane_z], nb, &mut d, &mut rng) {
-                    assert_eq!(d, [0.0, 0.0, 1.0]);
+                let mut d = Vec3::Z;
+                if gap_passes(n, v([rho, 0.0, plane_z]), nb, &mut d, &mut rng) {
+                    assert_eq!(d, Vec3::Z);
                     passed += 1;
                 } else {
-                    assert!((d[2] + 1.0).abs() < 1e-15, "reflected back: {d:?}");
+                    assert!((d.z + 1.0).abs() < 1e-15, "reflected back: {d:?}");
                 }
             }
             let frac = passed as f64 / rays as f64;
@@ -867,7 +842,7 @@ mod tests {
         }
         // Beyond the critical angle nothing passes the gap.
         let c = 1.0 / n;
-        let mut d = [ (1.0 - 0.9 * c * c).sqrt(), 0.0, 0.9f64.sqrt() * c];
-        assert!(!gap_passes(n, [2.0 * a_real, 0.0, plane_z], nb, &mut d, &mut rng) && d[2] < 0.0);
+        let mut d = v([(1.0 - 0.9 * c * c).sqrt(), 0.0, 0.9f64.sqrt() * c]);
+        assert!(!gap_passes(n, v([2.0 * a_real, 0.0, plane_z]), nb, &mut d, &mut rng) && d.z < 0.0);
     }
 }

@@ -14,9 +14,9 @@
 use super::slots::{ABSORB_SUMMARY, ABSORPTION_DEPTH_PROFILE, ABSORPTION_MAP, DOMAIN, OPTICS_BULK, PARTICLES};
 use arrow_array::RecordBatch;
 use crate::pipeline::stage::params_from;
-use crate::pipeline::table::{Column, build, f64s, from_rows, u32s};
+use crate::pipeline::table::{Column, build, f64s, from_rows};
 use crate::pipeline::{ConfigError, ParamError, Report, SceneContext, Slot, Stage, StageError, StageIo};
-use crate::raytrace::{Bed, DepthBin, MediumOptics, PositionSummary, Substrate, TraceError, TraceParams, trace_scan};
+use crate::raytrace::{DepthBin, MediumOptics, OpticalBed, PositionSummary, Substrate, TraceError, TraceParams, trace_scan};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -47,22 +47,15 @@ fn scalar(batch: &arrow_array::RecordBatch, slot: &str, col: &str) -> Result<f64
 /// a = (3 F R*/(4 E*))^{1/3} = √(R* δ) (E_c/E)^{1/3}
 /// ([`crate::dem::material::real_contact_radius_from_overlap_m`]; Johnson
 /// 1985, *Contact Mechanics*, eq. 4.22), and only that disc transmits without
-/// an interface ([`Bed::contact_radius_scale`]). The sphere positions are
-/// kept: moving them apart would shift every other contact of the grains.
-pub fn bed_from(particles: &RecordBatch, domain: &RecordBatch, youngs_modulus_pa: f64) -> Result<Bed, StageError> {
-    let p = particles;
+/// an interface ([`OpticalBed::contact_radius_scale`]). The sphere positions
+/// are kept: moving them apart would shift every other contact of the grains.
+/// The bed itself is the shared one ([`crate::stages::bed::bed_from`]).
+pub fn bed_from(particles: &RecordBatch, domain: &RecordBatch, youngs_modulus_pa: f64) -> Result<OpticalBed, StageError> {
     let e_contact = scalar(domain, "domain", "contact_youngs_modulus_pa")?;
     // Same Poisson ratio for both: E*_c/E* = E_c/E; a at unit √(R* δ).
     let scale = crate::dem::material::real_contact_radius_from_overlap_m(1.0, 1.0, e_contact, youngs_modulus_pa);
-    let (x, y, z) = (f64s(p, "particles", "x_m")?, f64s(p, "particles", "y_m")?, f64s(p, "particles", "z_m")?);
-    Ok(Bed {
-        centers_m: (0..x.len()).map(|i| [x[i], y[i], z[i]]).collect(),
-        radii_m: f64s(p, "particles", "radius_m")?.to_vec(),
-        ids: u32s(p, "particles", "particle_id")?.to_vec(),
-        box_x_m: scalar(domain, "domain", "box_x_m")?,
-        box_y_m: scalar(domain, "domain", "box_y_m")?,
-        contact_radius_scale: Some(scale),
-    })
+    let bed = super::bed::bed_from("absorb", particles, domain)?;
+    Ok(OpticalBed::new(bed, Some(scale)))
 }
 
 /// The tracer's medium from an `optics_bulk` artifact; without the
@@ -280,7 +273,7 @@ impl Stage for Absorb {
         let physics = |e: TraceError| StageError::Physics { stage: Self::NAME.into(), message: e.to_string() };
         let bed = bed_from(io.input(&PARTICLES)?, io.input(&DOMAIN)?, cfg.youngs_modulus_pa)?;
         let cfg = &cfg.trace;
-        scan_inside_bed(cfg, bed.box_x_m, bed.box_y_m)?;
+        scan_inside_bed(cfg, bed.bed.periodic.box_x_m, bed.bed.periodic.box_y_m)?;
         let optics = medium_from(io.input(&OPTICS_BULK)?, cfg.scattering)?;
         let total = crate::raytrace::scan_positions(cfg).len() as u64;
         let bar = io.progress.bar(total, "absorb");
