@@ -42,8 +42,9 @@ pub struct BedContact {
     pub bed_contact_radius_m: f64,
 }
 
-/// One row of the `necks` output.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+/// The neck of one contact at one output frame (the heat stage writes it as
+/// a row of its `necks` artifact, `crate::stages::heat::NeckArtifactRow`).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NeckRow {
     pub frame_index: u32,
     pub particle_i: u32,

@@ -672,6 +672,25 @@ impl LedgerRow {
     }
 }
 
+/// One row of `necks`: the artifact row, converted from the sintering's
+/// [`NeckRow`] (field by field, so a renamed physics field cannot rename a
+/// column; a new one does not compile until it is placed here or left out).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct NeckArtifactRow {
+    pub frame_index: u32,
+    pub particle_i: u32,
+    pub particle_j: u32,
+    pub neck_radius_m: f64,
+    pub theta_rad: f64,
+}
+
+impl From<&NeckRow> for NeckArtifactRow {
+    fn from(n: &NeckRow) -> Self {
+        let NeckRow { frame_index, particle_i, particle_j, neck_radius_m, theta_rad } = *n;
+        Self { frame_index, particle_i, particle_j, neck_radius_m, theta_rad }
+    }
+}
+
 /// One row of `peak_temperature`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct PeakRow {
@@ -1295,7 +1314,8 @@ impl Stage for Heat {
         io.output(&ENERGY_LEDGER, from_rows(&ENERGY_LEDGER, &r.ledger)?)?;
         io.output(&PEAK_TEMPERATURE, from_rows(&PEAK_TEMPERATURE, &r.peaks)?)?;
         if let Some(necks) = &r.necks {
-            io.output(&NECKS, from_rows(&NECKS, necks)?)?;
+            let rows: Vec<NeckArtifactRow> = necks.iter().map(NeckArtifactRow::from).collect();
+            io.output(&NECKS, from_rows(&NECKS, &rows)?)?;
         }
         if let Some(m) = &r.mechanics {
             io.output(&PARTICLE_POSITIONS, from_rows(&PARTICLE_POSITIONS, &m.positions)?)?;
