@@ -24,6 +24,7 @@
 use super::contact::{NeckMap, PairStep, PairThermal, Sinterer, pair_key};
 use super::neck::NeckLaw;
 use super::viscosity::ViscosityLaw;
+use crate::geometry::{PeriodicBox, Vec3};
 use crate::thermal::{LinkValues, PhaseState, StepHook, StepView, ThermalError, ThermalSystem};
 
 /// One touching pair of the network.
@@ -57,7 +58,7 @@ pub struct NeckRow {
 pub fn touching_contacts(sys: &ThermalSystem) -> Vec<BedContact> {
     let ps = &sys.bed.particles;
     let [lx, ly] = sys.bed.box_m;
-    let image = |v: f64, l: f64| v - l * (v / l).round();
+    let periodic = PeriodicBox::new(lx, ly);
     let mut out: Vec<BedContact> = sys
         .links
         .iter()
@@ -65,10 +66,9 @@ pub fn touching_contacts(sys: &ThermalSystem) -> Vec<BedContact> {
         .filter_map(|(k, l)| {
             let (i, j) = (l.i as usize, l.j as usize);
             let (a, b) = (&ps[i], &ps[j]);
-            let dx = image(b.center_m[0] - a.center_m[0], lx);
-            let dy = image(b.center_m[1] - a.center_m[1], ly);
-            let dz = b.center_m[2] - a.center_m[2];
-            let d = (dx * dx + dy * dy + dz * dz).sqrt();
+            // The box's minimum image (for |Δ| < 3L/2, as the wrapped centres give,
+            // the same numbers as Δ − L·round(Δ/L)).
+            let d = periodic.separation(Vec3::from_array(b.center_m), Vec3::from_array(a.center_m)).norm();
             (d < a.radius_m + b.radius_m).then_some(BedContact {
                 link: k,
                 i,
