@@ -166,19 +166,27 @@ pub struct PairSpring {
 struct PairChunk {
     first: usize,
     end: usize,
+    /// Index of this chunk's first pair in [`NeighbourList::loads`].
+    offset: usize,
     start: Vec<u32>,
     partner: Vec<u32>,
     spring: Vec<TangentialSpring>,
     /// Rolling spring torque of each pair (N m), oriented from the owner.
     roll_n_m: Vec<Vec3>,
-    /// Force on the owner i (N); −force on the partner.
-    force_n: Vec<Vec3>,
-    /// Torque on the owner i (N m).
-    torque_i_n_m: Vec<Vec3>,
-    /// Torque on the partner j (N m).
-    torque_j_n_m: Vec<Vec3>,
     /// First blow-up found in this chunk during the last kernel.
     error: Option<(u32, String)>,
+}
+
+/// What the last kernel computed for one listed pair; one record, so that the
+/// kernel stores and the per-particle sums read one place per pair.
+#[derive(Clone, Copy, Debug, Default)]
+struct PairLoad {
+    /// Force on the owner i (N); −force on the partner.
+    force_n: Vec3,
+    /// Torque on the owner i (N m).
+    torque_i_n_m: Vec3,
+    /// Torque on the partner j (N m).
+    torque_j_n_m: Vec3,
 }
 
 
@@ -202,8 +210,8 @@ pub struct SystemMemory {
     /// Particles.
     pub particle_count: usize,
     /// Per-particle state: every column of [`ParticleColumns`]
-    /// ([`ParticleColumns::BYTES_PER_PARTICLE`] each) and the Verlet
-    /// reference positions (bytes).
+    /// ([`ParticleColumns::BYTES_PER_PARTICLE`] each), the Verlet
+    /// reference positions and the kick factors (bytes).
     pub particle_state_bytes: usize,
     /// Neighbour structure: the Verlet list (offsets, partners), the per-pair
     /// force and torque slots, the reverse pair index and the cell list (bytes).
@@ -219,9 +227,16 @@ pub struct SystemMemory {
 #[derive(Default)]
 struct NeighbourList {
     chunks: Vec<PairChunk>,
-    /// Pairs where a particle is the partner `j`: (chunk << 32 | slot).
+    /// The force and torques of every listed pair, chunk after chunk (chunk
+    /// `c`'s pairs from `chunks[c].offset`).
+    loads: Vec<PairLoad>,
+    /// Pairs where a particle is the partner `j`: their indices in `loads`.
     rev_start: Vec<u32>,
-    rev: Vec<u64>,
+    rev: Vec<u32>,
+    /// Per slot, the kick factors `(½Δt / m, ½Δt / I)` (s/kg, s/(kg m²)):
+    /// the same quotients the kicks would form every step, formed once per
+    /// change of the masses or of the slot order.
+    kick_factors: Vec<[f64; 2]>,
     reference_position: Vec<Vec3>,
     /// Cell grid of the last rebuild.
     grid: CellGrid,
@@ -400,7 +415,7 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
             .map(|c| PairChunk { first: c * CHUNK, end: ((c + 1) * CHUNK).min(n), ..Default::default() })
             .collect();
         sim.rebuild()?;
-        sim.compute_forces_and_kick(0.0)?;
+        sim.compute_forces_and_kick(false)?;
         Ok(sim)
     }
 
@@ -414,10 +429,9 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
     /// Advances by one time step.
     pub fn step(&mut self) -> Result<(), DemError> {
         let dt = self.config.time_step_s;
-        let half = 0.5 * dt;
         let (lx, ly) = (self.config.box_x_m, self.config.box_y_m);
         let reference = &self.list.reference_position;
-        let (mass, inertia) = (&self.particles.mass_kg, &self.particles.inertia_kg_m2);
+        let kick_factors = &self.list.kick_factors;
         // Kick (½Δt) and drift (Δt); track the largest displacement since the last rebuild.
         let max_disp2 = (
             self.particles.position_m.par_chunks_mut(CHUNK),
@@ -430,16 +444,18 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
             .enumerate()
             .map(|(c, (x, v, w, f, t))| {
                 let base = c * CHUNK;
+                let (reference, kick_factors) = (&reference[base..base + x.len()], &kick_factors[base..base + x.len()]);
                 let mut m2 = 0.0f64;
                 for k in 0..x.len() {
-                    let i = base + k;
-                    v[k] += f[k] * (half / mass[i]);
-                    w[k] += t[k] * (half / inertia[i]);
+                    // (½Δt / m, ½Δt / I) of this step's half: the quotients of `half`.
+                    let [km, ki] = kick_factors[k];
+                    v[k] += f[k] * km;
+                    w[k] += t[k] * ki;
                     let mut p = x[k] + v[k] * dt;
                     p.x = wrap(p.x, lx);
                     p.y = wrap(p.y, ly);
                     x[k] = p;
-                    let mut d = p - reference[i];
+                    let mut d = p - reference[k];
                     d.x = min_image(d.x, lx);
                     d.y = min_image(d.y, ly);
                     // f64::max would drop a NaN: map it to +∞ explicitly.
@@ -456,7 +472,7 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
         if max_disp2 > half_skin * half_skin {
             self.rebuild()?;
         }
-        self.compute_forces_and_kick(half)?;
+        self.compute_forces_and_kick(true)?;
         self.steps += 1;
         Ok(())
     }
@@ -513,14 +529,25 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
             let list = &mut self.list;
             self.particles.permute(&list.cells.entries);
         }
-        self.build_pairs();
-        Ok(())
+        self.refresh_kick_factors();
+        self.build_pairs()
+    }
+
+    /// Recomputes [`NeighbourList::kick_factors`] from the masses and moments
+    /// of inertia of the current slots: `½Δt / m`, `½Δt / I`, with ½Δt
+    /// formed as the step forms it.
+    fn refresh_kick_factors(&mut self) {
+        let half = 0.5 * self.config.time_step_s;
+        let f = &mut self.list.kick_factors;
+        f.clear();
+        f.extend(self.particles.mass_kg.iter().zip(&self.particles.inertia_kg_m2).map(|(m, i)| [half / m, half / i]));
     }
 
     /// Lists the pairs of the binned particles (slots in cell order), their
     /// spring histories looked up by id pair, the reverse index, and takes
-    /// the current positions as the reference of the skin test.
-    fn build_pairs(&mut self) {
+    /// the current positions as the reference of the skin test. More listed
+    /// pairs than a `u32` counts are an error.
+    fn build_pairs(&mut self) -> Result<(), DemError> {
         let n = self.particles.position_m.len();
         let (lx, ly) = (self.config.box_x_m, self.config.box_y_m);
         let grid = &self.list.grid;
@@ -577,15 +604,25 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
                     ch.roll_n_m.push(roll);
                 }
             }
-            for v in [&mut ch.force_n, &mut ch.torque_i_n_m, &mut ch.torque_j_n_m] {
-                v.clear();
-                v.reserve_exact(m);
-                v.resize(m, Vec3::ZERO);
-            }
         });
-        // Reverse index: for each particle, the slots where it is the partner,
-        // in increasing order of the owner i.
         let list = &mut self.list;
+        let mut total = 0usize;
+        for ch in &mut list.chunks {
+            ch.offset = total;
+            total += ch.partner.len();
+        }
+        if total > u32::MAX as usize {
+            return Err(DemError::InvalidParameter {
+                key: "particle_count".into(),
+                value: n.to_string(),
+                allowed: format!("at most {} listed pairs (the neighbour list holds {total})", u32::MAX),
+            });
+        }
+        list.loads.clear();
+        list.loads.reserve_exact(total);
+        list.loads.resize(total, PairLoad::default());
+        // Reverse index: for each particle, the pairs where it is the partner,
+        // in increasing order of the owner i.
         list.rev_start.clear();
         list.rev_start.resize(n + 1, 0);
         for ch in &list.chunks {
@@ -600,16 +637,17 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
         list.rev.reserve_exact(list.rev_start[n] as usize);
         list.rev.resize(list.rev_start[n] as usize, 0);
         let mut fill: Vec<u32> = list.rev_start[..n].to_vec();
-        for (c, ch) in list.chunks.iter().enumerate() {
+        for ch in &list.chunks {
             for (k, &j) in ch.partner.iter().enumerate() {
                 let j = j as usize;
-                list.rev[fill[j] as usize] = ((c as u64) << 32) | k as u64;
+                list.rev[fill[j] as usize] = (ch.offset + k) as u32;
                 fill[j] += 1;
             }
         }
         list.reference_position.clear();
         list.reference_position.extend_from_slice(&self.particles.position_m);
         list.rebuilds += 1;
+        Ok(())
     }
 
     /// Stores the non-zero spring histories of the listed pairs by id pair.
@@ -634,8 +672,9 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
     }
 
     /// Computes all forces at the current positions (velocities at the half
-    /// step), then kicks velocities by `half` (0 for the initial forces).
-    fn compute_forces_and_kick(&mut self, half: f64) -> Result<(), DemError> {
+    /// step), then kicks velocities by ½Δt, or by 0 (`kick` false, the
+    /// initial forces: v += F·0).
+    fn compute_forces_and_kick(&mut self, kick: bool) -> Result<(), DemError> {
         let shared = Shared {
             position_m: &self.particles.position_m,
             velocity_m_per_s: &self.particles.velocity_m_per_s,
@@ -650,12 +689,23 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
         };
         let model = &self.model;
         let (external, wall) = (&self.external, &self.wall);
-        self.list.chunks.par_iter_mut().for_each(|ch| pair_kernel(ch, &shared, model));
+        {
+            // Each chunk's pairs' slice of `loads`.
+            let list = &mut self.list;
+            let mut rest: &mut [PairLoad] = &mut list.loads;
+            let mut parts: Vec<&mut [PairLoad]> = Vec::with_capacity(list.chunks.len());
+            for ch in &list.chunks {
+                let (own, tail) = std::mem::take(&mut rest).split_at_mut(ch.partner.len());
+                parts.push(own);
+                rest = tail;
+            }
+            list.chunks.par_iter_mut().zip(parts).for_each(|(ch, loads)| pair_kernel(ch, loads, &shared, model));
+        }
         if let Some((i, cause)) = self.list.chunks.iter().find_map(|c| c.error.clone()) {
             return Err(self.blowup(i as usize, cause));
         }
         let list = &self.list;
-        let (position, radius, mass, inertia) = (&self.particles.position_m, &self.particles.radius_m, &self.particles.mass_kg, &self.particles.inertia_kg_m2);
+        let (position, radius, mass) = (&self.particles.position_m, &self.particles.radius_m, &self.particles.mass_kg);
         let cfg = &self.config;
         let first_error = (
             self.particles.velocity_m_per_s.par_chunks_mut(CHUNK),
@@ -669,19 +719,19 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
             .enumerate()
             .map(|(c, (v, w, f, t, ws, wr))| {
                 let own = &list.chunks[c];
+                let own_loads = &list.loads[own.offset..own.offset + own.partner.len()];
                 for k in 0..v.len() {
                     let i = c * CHUNK + k;
                     let mut fi = Vec3::ZERO;
                     let mut ti = Vec3::ZERO;
                     for &e in &list.rev[list.rev_start[i] as usize..list.rev_start[i + 1] as usize] {
-                        let ch = &list.chunks[(e >> 32) as usize];
-                        let s = (e & 0xffff_ffff) as usize;
-                        fi -= ch.force_n[s];
-                        ti += ch.torque_j_n_m[s];
+                        let l = &list.loads[e as usize];
+                        fi -= l.force_n;
+                        ti += l.torque_j_n_m;
                     }
-                    for s in own.start[k] as usize..own.start[k + 1] as usize {
-                        fi += own.force_n[s];
-                        ti += own.torque_i_n_m[s];
+                    for l in &own_loads[own.start[k] as usize..own.start[k + 1] as usize] {
+                        fi += l.force_n;
+                        ti += l.torque_i_n_m;
                     }
                     let (p, r) = (position[i], radius[i]);
                     if W::ACTIVE {
@@ -712,8 +762,9 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
                     }
                     f[k] = fi;
                     t[k] = ti;
-                    v[k] += fi * (half / mass[i]);
-                    w[k] += ti * (half / inertia[i]);
+                    let [km, ki] = if kick { list.kick_factors[i] } else { [0.0, 0.0] };
+                    v[k] += fi * km;
+                    w[k] += ti * ki;
                     let s2 = v[k].norm2();
                     if !(s2 <= cfg.blowup_speed_m_per_s * cfg.blowup_speed_m_per_s) || !w[k].is_finite() {
                         return Some((i, format!("speed {:e} m/s above the blow-up limit (or non-finite), angular velocity {:?}", s2.sqrt(), w[k])));
@@ -801,7 +852,8 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
             return Err(bad("slot order is not the cell order of the reference positions".into()));
         }
         self.list.history = HistoryStore::default();
-        self.build_pairs();
+        self.refresh_kick_factors();
+        self.build_pairs()?;
         self.particles.position_m = c.particles.position_m.clone();
         for p in &c.pairs {
             let (i, j) = (p.owner_slot as usize, p.partner_slot);
@@ -843,13 +895,13 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
         let l = &self.list;
         let mut m = SystemMemory {
             particle_count: p.id.len(),
-            particle_state_bytes: p.heap_bytes() + bytes(&l.reference_position),
-            neighbour_bytes: bytes(&l.chunks) + bytes(&l.rev_start) + bytes(&l.rev) + bytes(&l.cells.start) + bytes(&l.cells.entries),
+            particle_state_bytes: p.heap_bytes() + bytes(&l.reference_position) + bytes(&l.kick_factors),
+            neighbour_bytes: bytes(&l.chunks) + bytes(&l.loads) + bytes(&l.rev_start) + bytes(&l.rev) + bytes(&l.cells.start) + bytes(&l.cells.entries),
             contact_history_bytes: bytes(&l.history.entries),
             listed_pairs: 0,
         };
         for ch in &l.chunks {
-            m.neighbour_bytes += bytes(&ch.start) + bytes(&ch.partner) + bytes(&ch.force_n) + bytes(&ch.torque_i_n_m) + bytes(&ch.torque_j_n_m);
+            m.neighbour_bytes += bytes(&ch.start) + bytes(&ch.partner);
             m.contact_history_bytes += bytes(&ch.spring) + bytes(&ch.roll_n_m);
             m.listed_pairs += ch.partner.len();
         }
@@ -922,6 +974,8 @@ impl<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw, F: ExternalF
         let r = self.particles.radius_m[k];
         self.particles.mass_kg[k] = mass_kg;
         self.particles.inertia_kg_m2[k] = 0.4 * mass_kg * r * r;
+        let half = 0.5 * self.config.time_step_s;
+        self.list.kick_factors[k] = [half / mass_kg, half / self.particles.inertia_kg_m2[k]];
         Ok(())
     }
 
@@ -1030,15 +1084,23 @@ impl HistoryStore {
     }
 }
 
-/// Forces of the listed pairs of one chunk into their slots.
+/// Forces of the listed pairs of one chunk into their slots of `loads`
+/// (the chunk's pairs, in list order).
 #[inline(never)]
-fn pair_kernel<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw>(ch: &mut PairChunk, s: &Shared, m: &ContactModel<N, T, R, C>) {
+fn pair_kernel<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw>(ch: &mut PairChunk, loads: &mut [PairLoad], s: &Shared, m: &ContactModel<N, T, R, C>) {
     ch.error = None;
+    // Equal lengths, so that one bounds check per partner covers every column.
+    let np = s.position_m.len();
+    assert!(s.velocity_m_per_s.len() == np && s.angular_velocity_rad_per_s.len() == np && s.radius_m.len() == np && s.mass_kg.len() == np);
+    let npairs = ch.partner.len();
+    assert!(loads.len() == npairs && ch.spring.len() == npairs && ch.roll_n_m.len() == npairs);
     for i in ch.first..ch.end {
         let li = i - ch.first;
         let (pi, vi, wi, ri, mi) = (s.position_m[i], s.velocity_m_per_s[i], s.angular_velocity_rad_per_s[i], s.radius_m[i], s.mass_kg[i]);
-        for k in ch.start[li] as usize..ch.start[li + 1] as usize {
-            let j = ch.partner[k] as usize;
+        let range = ch.start[li] as usize..ch.start[li + 1] as usize;
+        let pairs = ch.partner[range.clone()].iter().zip(&mut loads[range.clone()]).zip(&mut ch.spring[range.clone()]).zip(&mut ch.roll_n_m[range]);
+        for (((&j, load), spring), roll) in pairs {
+            let j = j as usize;
             let rj = s.radius_m[j];
             let mut d = pi - s.position_m[j];
             d.x = min_image(d.x, s.box_x_m);
@@ -1046,12 +1108,10 @@ fn pair_kernel<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw>(ch
             let sr = ri + rj;
             let d2 = d.norm2();
             if d2 >= sr * sr {
-                ch.force_n[k] = Vec3::ZERO;
-                ch.torque_i_n_m[k] = Vec3::ZERO;
-                ch.torque_j_n_m[k] = Vec3::ZERO;
-                ch.spring[k] = TangentialSpring::default();
+                *load = PairLoad::default();
+                *spring = TangentialSpring::default();
                 if R::ACTIVE {
-                    ch.roll_n_m[k] = Vec3::ZERO;
+                    *roll = Vec3::ZERO;
                 }
                 continue;
             }
@@ -1091,19 +1151,17 @@ fn pair_kernel<N: NormalLaw, T: TangentialLaw, R: RollingLaw, C: CohesionLaw>(ch
                 },
                 time_step_s: s.time_step_s,
             };
-            let (ft, twist) = m.tangential.force(&mut ch.spring[k], vt, (wi - wj).dot(n), &frame);
+            let (ft, twist) = m.tangential.force(spring, vt, (wi - wj).dot(n), &frame);
             let c = n.cross(ft);
             let mut ti = c * (-ri) + twist;
             let mut tj = c * (-rj) - twist;
             if R::ACTIVE {
                 let kt = m.tangential.stiffness_n_per_m(&frame);
-                let mr = m.rolling.torque(&mut ch.roll_n_m[k], wi - wj, kt, &frame);
+                let mr = m.rolling.torque(roll, wi - wj, kt, &frame);
                 ti += mr;
                 tj -= mr;
             }
-            ch.force_n[k] = n * f_net + ft;
-            ch.torque_i_n_m[k] = ti;
-            ch.torque_j_n_m[k] = tj;
+            *load = PairLoad { force_n: n * f_net + ft, torque_i_n_m: ti, torque_j_n_m: tj };
         }
     }
 }
