@@ -296,8 +296,9 @@ pub fn final_bed(dir: &Path) -> Result<FinalBed, LiggghtsError> {
 /// `margin = margin_mean_diameters × mean_diameter_m`, x and y wrapped into
 /// the box first.
 pub fn bulk_solid_fraction(bed: &FinalBed, box_x_m: f64, box_y_m: f64, mean_diameter_m: f64, margin_mean_diameters: f64) -> Result<f64, DemError> {
-    let centres_m = bed.centres_m.iter().map(|c| Vec3::new(c[0].rem_euclid(box_x_m), c[1].rem_euclid(box_y_m), c[2])).collect();
-    let b = Bed { ids: bed.ids.clone(), centres_m, radii_m: bed.radii_m.clone(), periodic: PeriodicBox::new(box_x_m, box_y_m) };
+    let periodic = PeriodicBox::new(box_x_m, box_y_m);
+    let centres_m = bed.centres_m.iter().map(|c| periodic.wrap(Vec3::new(c[0], c[1], c[2]))).collect();
+    let b = Bed { ids: bed.ids.clone(), centres_m, radii_m: bed.radii_m.clone(), periodic };
     Ok(bulk_measures(&b, &[], mean_diameter_m, margin_mean_diameters * mean_diameter_m)?.solid_fraction)
 }
 

@@ -43,7 +43,7 @@ use super::svg::{Plot, Series, Style};
 use super::track_scene::{TrackGeometry, heat_inputs, track_run};
 use super::validate::{Ctx, Error, Section, Verdict, figure_path, image_path, table_path, verdict};
 use crate::pipeline::table::{f64s, u32s};
-use crate::geometry::{PeriodicBox, Vec3};
+use crate::geometry::{PeriodicBox, Vec3, min_image_coord, wrap_coord};
 use crate::sinter::{ArrheniusViscosity, ConstantViscosity, NeckLaw, Pokluda, ViscosityLaw, pair_radius_m, region_solid_fraction};
 use crate::stages::heat::{DENSIFICATION_VOXELS_PER_RADIUS, ViscosityConfig};
 
@@ -138,7 +138,7 @@ fn err(e: impl std::fmt::Display) -> Error {
 
 /// Distance in plan of `p` from the segment x ∈ [x0, x1], y = y0, in a periodic box.
 fn segment_distance(p: [f64; 2], x0: f64, x1: f64, y0: f64, box_m: [f64; 2]) -> f64 {
-    let image = |d: f64, l: f64| d - l * (d / l).round();
+    let image = min_image_coord;
     let (cx, hx) = (0.5 * (x0 + x1), 0.5 * (x1 - x0));
     let ex = (image(p[0] - cx, box_m[0]).abs() - hx).max(0.0);
     let ey = image(p[1] - y0, box_m[1]);
@@ -245,7 +245,7 @@ impl Section for TrackSinter {
             let tau = sc.surface_tension_n_per_m * end_s / (a0 * eta(t_peak[i].max(t_peak[j])));
             let bound = Pokluda.neck_ratio(Pokluda.angle_at_time(tau));
             // Midpoint of the pair (minimum image).
-            let image = |d: f64, l: f64| d - l * (d / l).round();
+            let image = min_image_coord;
             let mid = [pi.center_m[0] + 0.5 * image(pj.center_m[0] - pi.center_m[0], box_m[0]), pi.center_m[1] + 0.5 * image(pj.center_m[1] - pi.center_m[1], box_m[1]), 0.0];
             let neck = Neck { particle_i: ni[r], particle_j: nj[r], neck_radius_m: nr[r], pair_radius_m: a0, distance_m: dist(mid), bound };
             for k in [i, j] {
@@ -287,8 +287,8 @@ impl Section for TrackSinter {
         let columns = ((box_m[0] / COLUMN_M).round() as usize).max(4);
         let (cw, ch) = (box_m[0] / columns as f64, box_m[1] / columns as f64);
         let column_of = |p: [f64; 3]| {
-            let cx = ((p[0].rem_euclid(box_m[0]) / cw) as usize).min(columns - 1);
-            let cy = ((p[1].rem_euclid(box_m[1]) / ch) as usize).min(columns - 1);
+            let cx = ((wrap_coord(p[0], box_m[0]) / cw) as usize).min(columns - 1);
+            let cy = ((wrap_coord(p[1], box_m[1]) / ch) as usize).min(columns - 1);
             cy * columns + cx
         };
         let col: Vec<usize> = initial.iter().map(|&p| column_of(p)).collect();

@@ -13,7 +13,7 @@
 //! a flat, isothermal bed then loses ε σ (T⁴ − T_amb⁴) per unit box area, as
 //! a grey plane would.
 
-use crate::geometry::min_image_coord as minimum_image;
+use crate::geometry::{min_image_coord as minimum_image, wrap_coord};
 use super::system::ThermalBed;
 use serde::Serialize;
 
@@ -81,8 +81,7 @@ pub fn exposed_areas_m2(bed: &ThermalBed, spacing_m: f64) -> Vec<f64> {
     let (cw, ch) = (lx / cx as f64, ly / cy as f64);
     let mut columns: Vec<Vec<usize>> = vec![Vec::new(); cx * cy];
     for (i, p) in ps.iter().enumerate() {
-        let wx = p.center_m[0] - lx * (p.center_m[0] / lx).floor();
-        let wy = p.center_m[1] - ly * (p.center_m[1] / ly).floor();
+        let (wx, wy) = (wrap_coord(p.center_m[0], lx), wrap_coord(p.center_m[1], ly));
         let (x0, x1) = (((wx - p.radius_m) / cw).floor() as i64, ((wx + p.radius_m) / cw).floor() as i64);
         let (y0, y1) = (((wy - p.radius_m) / ch).floor() as i64, ((wy + p.radius_m) / ch).floor() as i64);
         let mut seen = Vec::new();
