@@ -227,9 +227,33 @@ impl Store {
         Ok(bytes)
     }
 
-    /// Checks that an artifact exists and hashes correctly.
+    /// Checks that an artifact exists and hashes correctly, reading it in
+    /// blocks (an artifact is not held whole to be checked).
     pub fn verify_object(&self, hash: &str) -> Result<(), StoreError> {
-        self.get_object(hash).map(|_| ())
+        use std::io::Read;
+        let path = self.object_path(hash);
+        let mut file = match fs::File::open(&path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(StoreError::Missing(hash.to_string())),
+            Err(e) => return Err(io(&path)(e)),
+        };
+        let mut hasher = blake3::Hasher::new();
+        let mut buf = vec![0u8; 1 << 16];
+        loop {
+            match file.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    hasher.update(&buf[..n]);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io(&path)(e)),
+            }
+        }
+        let actual = hasher.finalize().to_hex().to_string();
+        if actual != hash {
+            return Err(StoreError::Corrupt { hash: hash.to_string(), actual });
+        }
+        Ok(())
     }
 
     /// Resolves a unique hash prefix (at least 6 hex digits) to a full hash.
