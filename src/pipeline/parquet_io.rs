@@ -20,19 +20,39 @@ use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterVersi
 /// The `created_by` string of every artifact. Deliberately free of the parquet
 /// crate's version so a dependency bump alone does not change artifact bytes.
 pub const CREATED_BY: &str = "pbfsim";
-/// Rows per row group.
+/// Rows per row group of a table (but those of [`SLOT_ROW_GROUP_ROWS`]).
 pub const ROW_GROUP_ROWS: usize = 1 << 16;
 
-/// The pinned writer properties, with `slot` recorded in the file metadata.
+/// Tables with row groups of their own size (slot name, rows per row group).
+///
+/// `thermal_frames` (every particle at every output time) is streamed by the
+/// `heat` stage ([`StreamEncoder`]), whose writer holds one row group until
+/// it is full: at 65536 rows its column writers held 6.2 MB at their peak
+/// (`heaptrack` of `pbfsim bench --case` memory_heat: page buffers that grow
+/// by doubling, and the compressed pages), 2.4 times the row group's 2.6 MB
+/// of values and 3.1 kB per particle of a 2000-particle bed. 8192 rows hold
+/// an eighth of that, fixed whatever the bed size and the frame count, while
+/// the values still outweigh each row group's metadata (six column chunks
+/// of statistics and offsets, about 1 kB, against 320 kB).
+pub const SLOT_ROW_GROUP_ROWS: &[(&str, usize)] = &[("thermal_frames", 1 << 13)];
+
+/// Rows per row group of the table of `slot`.
+pub fn row_group_rows(slot: &str) -> usize {
+    SLOT_ROW_GROUP_ROWS.iter().find(|(s, _)| *s == slot).map_or(ROW_GROUP_ROWS, |&(_, rows)| rows)
+}
+
+/// The pinned writer properties, with `slot` recorded in the file metadata
+/// and its row-group size ([`row_group_rows`]).
 pub fn writer_properties(slot: &str) -> WriterProperties {
+    let rows = row_group_rows(slot);
     WriterProperties::builder()
         .set_created_by(CREATED_BY.to_string())
         .set_writer_version(WriterVersion::PARQUET_1_0)
         .set_compression(Compression::SNAPPY)
         .set_dictionary_enabled(false)
         .set_statistics_enabled(EnabledStatistics::Chunk)
-        .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
-        .set_data_page_row_count_limit(ROW_GROUP_ROWS)
+        .set_max_row_group_row_count(Some(rows))
+        .set_data_page_row_count_limit(rows)
         .set_data_page_size_limit(1 << 20)
         .set_write_batch_size(1024)
         .set_bloom_filter_enabled(false)
@@ -52,11 +72,11 @@ pub fn encode(slot: &str, batch: &RecordBatch) -> Result<Vec<u8>, StoreError> {
 /// A Parquet encoder fed batch by batch, with the pinned properties, into
 /// any writer (a file of the store, [`super::store::ObjectWriter`], or memory),
 /// so a stage can emit a table larger than it wants to hold. It buffers at
-/// most one row group ([`ROW_GROUP_ROWS`] rows, encoded) before writing it.
+/// most one row group ([`row_group_rows`] of the slot, encoded) before writing it.
 ///
 /// The bytes are those of [`encode`] on the concatenation of the batches,
 /// however the rows were split into batches: row groups are cut every
-/// [`ROW_GROUP_ROWS`] rows, a row group is one page per column (the row
+/// [`row_group_rows`] rows, a row group is one page per column (the row
 /// limit of a page equals the row-group size and the page size limit is
 /// never reached by a 64-bit column of that many rows), values are PLAIN
 /// without definition levels (non-nullable) and the statistics are per
@@ -177,6 +197,26 @@ mod tests {
             assert_eq!(e.rows(), n);
             assert!(e.finish().unwrap() == whole, "batches of {step} rows");
         }
+        // A slot with row groups of its own size: streamed batches give the
+        // bytes of one batch too, and its row groups are that size.
+        let rows = row_group_rows("thermal_frames");
+        assert!(rows < ROW_GROUP_ROWS);
+        let whole = encode("thermal_frames", &t).unwrap();
+        assert_ne!(whole, encode("frames", &t).unwrap());
+        for step in [1000, rows, rows + 1, 2000 * 5] {
+            let mut e = StreamEncoder::new("thermal_frames", t.schema(), Vec::new()).unwrap();
+            let mut at = 0;
+            while at < n {
+                let len = step.min(n - at);
+                e.write(&t.slice(at, len)).unwrap();
+                at += len;
+            }
+            assert!(e.finish().unwrap() == whole, "thermal_frames in batches of {step} rows");
+        }
+        let b = ParquetRecordBatchReaderBuilder::try_new(Bytes::from(whole.clone())).unwrap();
+        assert_eq!(b.metadata().num_row_groups(), n.div_ceil(rows));
+        assert_eq!(b.metadata().row_group(0).num_rows(), rows as i64);
+        assert_eq!(decode(Bytes::from(whole)).unwrap(), t);
         // An empty table too.
         let empty = table(0);
         let e = StreamEncoder::new("frames", empty.schema(), Vec::new()).unwrap();

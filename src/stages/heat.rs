@@ -1270,6 +1270,10 @@ impl Stage for Heat {
     /// removed), and a settling update converges on a forward-and-backward
     /// pair of sweeps (incompatible constraints kept single sweeps cycling
     /// at the cap).
+    /// Also 6: `thermal_frames` is written in row groups of 8192 rows instead of
+    /// 65536 (`parquet_io::SLOT_ROW_GROUP_ROWS`: the streaming writer holds
+    /// one row group, 6.2 MB at 65536 rows); the same values, other bytes
+    /// once a run has more than 8192 frame rows.
     const VERSION: u32 = 6;
     type Config = HeatConfig;
 
