@@ -9,7 +9,7 @@ use pbfsim::pipeline::{Mode, Progress, Scene, Store, run_scene};
 use pbfsim::stages::heat::{Effect, HeatConfig, HeatParams, bed_from};
 use pbfsim::thermal::{Keyframe, LaserSource, PhaseState, Scheme, ThermalSystem, losses::exposed_areas_m2};
 
-fn bed() -> (pbfsim::thermal::ThermalBed, Option<f64>, pbfsim::pipeline::Material) {
+fn bed() -> (pbfsim::geometry::Bed, Option<f64>, pbfsim::pipeline::Material) {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("bed.toml");
     let mat = format!("{}/data/materials/pa12.toml", env!("CARGO_MANIFEST_DIR"));
@@ -29,7 +29,7 @@ fn conductivity(gas: bool) -> f64 {
     p.effects = if gas { vec![Effect::ContactConduction, Effect::GasConduction] } else { vec![Effect::ContactConduction] };
     let cfg = HeatConfig::new(&p, &material).unwrap();
     let area = exposed_areas_m2(&bed, 2e-6);
-    let box_area = bed.box_m[0] * bed.box_m[1];
+    let box_area = bed.periodic.area_m2();
     let q = 100.0; // W/m² into the top surface
     let fractions: Vec<(u32, f64)> = area.iter().enumerate().filter(|(_, a)| **a > 0.0).map(|(i, a)| (i as u32, a / box_area)).collect();
     let t_end = 80.0;
@@ -41,7 +41,7 @@ fn conductivity(gas: bool) -> f64 {
     let sys = ThermalSystem::build(bed, cfg.material.clone(), cfg.network(modulus)).unwrap();
     let init = vec![PhaseState { temperature_k: cfg.preheat_k, melt_fraction: 0.0 }; sys.len()];
     let s = pbfsim::thermal::run(&sys, &src, &init, &cfg.run_params(t_end), &mut |_| {}).unwrap();
-    let zs: Vec<f64> = sys.bed.particles.iter().map(|p| p.center_m[2]).collect();
+    let zs: Vec<f64> = sys.bed.centres_m.iter().map(|c| c.z).collect();
     let top = zs.iter().copied().fold(0.0, f64::max);
     let (lo, hi) = (0.25 * top, 0.75 * top);
     let pts: Vec<(f64, f64)> = (0..zs.len()).filter(|&i| zs[i] > lo && zs[i] < hi).map(|i| (zs[i], s.final_states[i].temperature_k)).collect();

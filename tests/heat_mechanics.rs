@@ -13,15 +13,15 @@
 //! tolerance; far particles stay put in a heated scene; threads 1 vs 2
 //! bit-identical.
 
-use pbfsim::geometry::Vec3;
+use pbfsim::geometry::{Bed, PeriodicBox, Vec3};
 use pbfsim::pipeline::Material;
 use pbfsim::sinter::{
     BedSintering, ConstantViscosity, Mechanics, MechanicsParams, NeckLaw, Pokluda, SinterParams, Sinterer, SinteringMechanics, SurfaceTension, doublet_volume_m3,
 };
 use pbfsim::stages::heat::{HeatConfig, HeatParams};
 use pbfsim::thermal::{
-    Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, Frame, GasGap, LaserSource, LinkValues, NetworkParams, Particle, PhaseState, RunParams,
-    StepHook, StepView, SurfaceLosses, ThermalBed, ThermalMaterial, ThermalSystem, run_with_hook,
+    Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, Frame, GasGap, LaserSource, LinkValues, NetworkParams, PhaseState, RunParams,
+    StepHook, StepView, SurfaceLosses, ThermalMaterial, ThermalSystem, run_with_hook,
 };
 mod support;
 
@@ -39,7 +39,7 @@ fn material() -> ThermalMaterial {
 }
 
 fn system(centres: &[[f64; 3]], bottom: Bottom) -> ThermalSystem {
-    let bed = ThermalBed { particles: centres.iter().enumerate().map(|(k, &c)| Particle { id: 10 + k as u32, center_m: c, radius_m: R }).collect(), box_m: [BOX, BOX] };
+    let bed = Bed::wrapped((10..10 + centres.len() as u32).collect(), centres.iter().map(|&c| Vec3::from_array(c)).collect(), vec![R; centres.len()], PeriodicBox::new(BOX, BOX)).unwrap();
     let params = NetworkParams {
         contact: Some(ContactConduction { law: ConductanceLaw::BatchelorOBrien, radius: ContactRadiusModel::Lens }),
         gas: None,
@@ -341,7 +341,7 @@ fn mechanics_without_sintering_is_refused() {
 
 /// A network with gas-gap conduction (so non-touching neighbours have links).
 fn system_with_gas(centres: &[[f64; 3]]) -> ThermalSystem {
-    let bed = ThermalBed { particles: centres.iter().enumerate().map(|(k, &c)| Particle { id: 10 + k as u32, center_m: c, radius_m: R }).collect(), box_m: [BOX, BOX] };
+    let bed = Bed::wrapped((10..10 + centres.len() as u32).collect(), centres.iter().map(|&c| Vec3::from_array(c)).collect(), vec![R; centres.len()], PeriodicBox::new(BOX, BOX)).unwrap();
     let params = NetworkParams {
         contact: Some(ContactConduction { law: ConductanceLaw::BatchelorOBrien, radius: ContactRadiusModel::Lens }),
         gas: Some(GAS),

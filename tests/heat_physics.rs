@@ -3,10 +3,11 @@
 //! series of its transient), an isolated particle in the beam with radiation
 //! only, a heating–cooling cycle with hysteresis, and hard cases.
 
+use pbfsim::geometry::{Bed, PeriodicBox, Vec3};
 use pbfsim::thermal::pair::{PairParams, analytic_pair, chain_system, pair_system, run_pair};
 use pbfsim::thermal::{
-    Bottom, ConductanceLaw, Keyframe, LaserSource, NetworkParams, Parts, Particle, PhaseChange,
-    PhaseState, RunParams, Scheme, SurfaceLosses, TempFunction, ThermalBed, ThermalMaterial, ThermalSystem, run,
+    Bottom, ConductanceLaw, Keyframe, LaserSource, NetworkParams, Parts, PhaseChange,
+    PhaseState, RunParams, Scheme, SurfaceLosses, TempFunction, ThermalMaterial, ThermalSystem, run,
 };
 
 const RHO: f64 = 1010.0;
@@ -169,7 +170,7 @@ fn chain_transient_follows_the_discrete_fourier_series() {
 }
 
 fn lone_particle(r: f64, phase: Option<PhaseChange>, emissivity: f64, ambient: f64) -> ThermalSystem {
-    let bed = ThermalBed { particles: vec![Particle { id: 7, center_m: [50e-6, 50e-6, 2.0 * r], radius_m: r }], box_m: [200e-6, 200e-6] };
+    let bed = Bed::new(vec![7], vec![Vec3::new(50e-6, 50e-6, 2.0 * r)], vec![r], PeriodicBox::new(200e-6, 200e-6)).unwrap();
     let params = NetworkParams {
         contact: None,
         gas: None,
@@ -283,7 +284,9 @@ fn hard_cases_stay_finite_bounded_and_closed() {
     // A particle with no contacts next to a pair: it keeps its temperature.
     let sys = pair_system(&material(None), &pair(Scheme::Explicit, None, 1.0, 1.0));
     let mut bed = sys.bed.clone();
-    bed.particles.push(Particle { id: 9, center_m: [0.0, 1e-3, 1e-3], radius_m: 20e-6 });
+    bed.ids.push(9);
+    bed.centres_m.push(Vec3::new(0.0, 1e-3, 1e-3));
+    bed.radii_m.push(20e-6);
     let mut parts = Parts { links: sys.links.clone(), floor_contact_radius_m: vec![0.0; 3], floor_gas_conductance_w_per_k: vec![0.0; 3], exposed_area_m2: vec![0.0; 3] };
     parts.exposed_area_m2[2] = 0.0;
     let lone = ThermalSystem::from_parts(bed, material(None), sys.params.clone(), parts);
@@ -303,7 +306,7 @@ fn hard_cases_stay_finite_bounded_and_closed() {
     let ph = pa12_phase();
     let c = capacity(27.5e-6);
     let lp = ThermalSystem::build(
-        ThermalBed { particles: vec![Particle { id: 0, center_m: [0.0, 0.0, 1e-4], radius_m: 27.5e-6 }], box_m: [1e-3, 1e-3] },
+        Bed::new(vec![0], vec![Vec3::new(0.0, 0.0, 1e-4)], vec![27.5e-6], PeriodicBox::new(1e-3, 1e-3)).unwrap(),
         material(Some(ph.clone())),
         NetworkParams {
             contact: None,

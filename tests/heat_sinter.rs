@@ -8,13 +8,14 @@
 
 mod support;
 
+use pbfsim::geometry::{Bed, PeriodicBox, Vec3};
 use pbfsim::pipeline::Material;
 use pbfsim::sinter::doublet::{DoubletViscosity, run_doublet};
 use pbfsim::sinter::{BedSintering, ConstantViscosity, NeckRow, Pokluda, SinterParams, Sinterer, SurfaceTension};
 use pbfsim::stages::heat::{HeatConfig, HeatParams};
 use pbfsim::thermal::{
     Bottom, ContactConduction, ContactRadiusModel, ConductanceLaw, Frame, LaserSource, NetworkParams, PhaseState, RunParams, SurfaceLosses,
-    StepHook, ThermalBed, ThermalMaterial, ThermalSystem, Particle, run, run_with_hook,
+    StepHook, ThermalMaterial, ThermalSystem, run, run_with_hook,
 };
 
 const R: f64 = 25e-6;
@@ -28,10 +29,9 @@ fn material() -> ThermalMaterial {
 }
 
 fn system(centres: &[[f64; 3]], bottom: Bottom) -> ThermalSystem {
-    let bed = ThermalBed {
-        particles: centres.iter().enumerate().map(|(k, &c)| Particle { id: 10 + k as u32, center_m: c, radius_m: R }).collect(),
-        box_m: [1e-2, 1e-2],
-    };
+    let n = centres.len();
+    let centres_m = centres.iter().map(|&c| Vec3::from_array(c)).collect();
+    let bed = Bed::wrapped((10..10 + n as u32).collect(), centres_m, vec![R; n], PeriodicBox::new(1e-2, 1e-2)).unwrap();
     let params = NetworkParams {
         contact: Some(ContactConduction { law: ConductanceLaw::BatchelorOBrien, radius: ContactRadiusModel::Lens }),
         gas: None,

@@ -95,7 +95,7 @@ impl Section for CostHeat {
         let sys = ThermalSystem::build(hi.bed.clone(), hi.cfg.material.clone(), hi.cfg.network(hi.modulus)).map_err(err)?;
         let preheat = hi.cfg.preheat_k;
         let init = vec![PhaseState { temperature_k: preheat, melt_fraction: 0.0 }; sys.len()];
-        let vol: Vec<f64> = sys.bed.particles.iter().map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius_m.powi(3)).collect();
+        let vol: Vec<f64> = sys.bed.radii_m.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).collect();
         let scan_y = 0.5 * g.side_mm * 1e-3;
         let go = |scheme: Scheme, factor: f64| -> Result<crate::thermal::RunSummary, Error> {
             let cfg = HeatConfig::new(&setting_params(&base, scheme, factor, end_s), &hi.material).map_err(err)?;

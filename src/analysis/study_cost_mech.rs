@@ -29,7 +29,7 @@ use super::pareto::{self, Setting};
 use super::svg::Plot;
 use super::track_scene::{TrackGeometry, heat_inputs, track_run};
 use super::validate::{Ctx, Error, Section, Verdict, figure_path, table_path, verdict};
-use crate::geometry::{PeriodicBox, Vec3};
+use crate::geometry::{Bed, Vec3};
 use crate::sinter::MechanicsParams;
 use crate::stages::heat::{HeatConfig, HeatParams, HeatResult};
 use std::collections::BTreeMap;
@@ -148,10 +148,10 @@ fn outcome(r: HeatResult) -> Result<Outcome, Error> {
 
 /// Is the pair a contact of the initial bed (centre distance, minimum image
 /// in x and y, below R_i + R_j: the rule of [`crate::sinter::touching_contacts`])?
-fn initial_contact(bed: &crate::thermal::ThermalBed, periodic: PeriodicBox, (a, b): (u32, u32)) -> bool {
-    let find = |id: u32| bed.particles.binary_search_by_key(&id, |p| p.id).ok().map(|k| &bed.particles[k]);
+fn initial_contact(bed: &Bed, (a, b): (u32, u32)) -> bool {
+    let find = |id: u32| bed.ids.binary_search(&id).ok();
     match (find(a), find(b)) {
-        (Some(p), Some(q)) => periodic.separation(Vec3::from_array(q.center_m), Vec3::from_array(p.center_m)).norm() < p.radius_m + q.radius_m,
+        (Some(p), Some(q)) => bed.periodic.separation(bed.centres_m[q], bed.centres_m[p]).norm() < bed.radii_m[p] + bed.radii_m[q],
         _ => false,
     }
 }
@@ -169,8 +169,7 @@ impl Section for CostMech {
         let base = g.heat_params();
         let hi = heat_inputs(ctx, &run, &base)?;
         let end_s = hi.source.end_time_s() + base.dwell_time_s;
-        let box_m = hi.bed.box_m;
-        let periodic = PeriodicBox { box_x_m: box_m[0], box_y_m: box_m[1] };
+        let periodic = hi.bed.periodic;
         let go = |Set { interval_s, approach_m, safety, tolerance_m, max_sweeps }: Set| -> Result<Outcome, Error> {
             let p = HeatParams {
                 explicit_safety: safety,
@@ -207,7 +206,7 @@ impl Section for CostMech {
             let diff = |k: &(u32, u32)| (o.necks.get(k).copied().unwrap_or(0.0) - reference.necks.get(k).copied().unwrap_or(0.0)).abs() / largest;
             let (mut neck_error_initial, mut neck_error_formed) = (0.0_f64, 0.0_f64);
             for k in &keys {
-                if initial_contact(&hi.bed, periodic, **k) {
+                if initial_contact(&hi.bed, **k) {
                     neck_error_initial = neck_error_initial.max(diff(k));
                 } else {
                     neck_error_formed = neck_error_formed.max(diff(k));
@@ -216,10 +215,10 @@ impl Section for CostMech {
             let neck_error = neck_error_initial.max(neck_error_formed);
             let sep = |k: usize| periodic.separation(o.centres[k], reference.centres[k]).norm();
             if let Some(k) = (0..o.centres.len()).max_by(|&a, &b| sep(a).total_cmp(&sep(b))) {
-                let p0 = Vec3::from_array(hi.bed.particles[k].center_m);
+                let p0 = hi.bed.centres_m[k];
                 tracing::debug!(
                     "cost_mech {family} {interval_s:e} s, approach {approach_m:e} m, safety {safety}, tolerance {tolerance_m:e} m: worst particle {} (initial z {:.2} µm) off by {:.3} µm; displaced {:.3} µm here, {:.3} µm in the reference",
-                    hi.bed.particles[k].id,
+                    hi.bed.ids[k],
                     p0.z * 1e6,
                     sep(k) * 1e6,
                     periodic.separation(o.centres[k], p0).norm() * 1e6,
@@ -229,7 +228,7 @@ impl Section for CostMech {
             if let Some(k) = keys.iter().max_by(|a, b| diff(a).total_cmp(&diff(b))) {
                 tracing::debug!(
                     "cost_mech {family} {interval_s:e} s, approach {approach_m:e} m, safety {safety}, tolerance {tolerance_m:e} m: worst neck {k:?} ({}) {:?} m against {:?} m in the reference",
-                    if initial_contact(&hi.bed, periodic, **k) { "initial contact" } else { "formed during the run" },
+                    if initial_contact(&hi.bed, **k) { "initial contact" } else { "formed during the run" },
                     o.necks.get(*k),
                     reference.necks.get(*k)
                 );
@@ -285,7 +284,7 @@ impl Section for CostMech {
             necks_formed: reference.necks_formed,
         };
         Ok(Data {
-            particles: hi.bed.particles.len(),
+            particles: hi.bed.len(),
             end_s,
             reference: reference_row,
             reference_densification: reference.densification,

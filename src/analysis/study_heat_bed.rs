@@ -16,7 +16,8 @@ use crate::pipeline::Material;
 use crate::stages::heat::{Effect, HeatConfig, HeatParams, bed_from};
 use crate::thermal::effective::{nitrogen_conductivity_w_per_m_k, zehner_schlunder_k_eff};
 use crate::thermal::losses::exposed_areas_m2;
-use crate::thermal::{Keyframe, LaserSource, PhaseState, Scheme, ThermalBed, ThermalSystem};
+use crate::geometry::Bed;
+use crate::thermal::{Keyframe, LaserSource, PhaseState, Scheme, ThermalSystem};
 
 const NAME: &str = "heat_bed_conductivity";
 /// The measured powder conductivity (Yuan et al. 2013).
@@ -109,7 +110,7 @@ fn heat_err(e: impl std::fmt::Display) -> Error {
 }
 
 /// Steady state of one run; the fitted conductivity.
-fn run_one(bed: &ThermalBed, modulus: Option<f64>, material: &Material, target_c: f64, gas: bool) -> Result<Run, Error> {
+fn run_one(bed: &Bed, modulus: Option<f64>, material: &Material, target_c: f64, gas: bool) -> Result<Run, Error> {
     let t_floor = target_c + 273.15;
     let k_f = nitrogen_conductivity_w_per_m_k(t_floor);
     let dt = if gas { STEP_WITH_GAS_S } else { STEP_CONTACTS_ONLY_S };
@@ -124,7 +125,7 @@ fn run_one(bed: &ThermalBed, modulus: Option<f64>, material: &Material, target_c
     };
     p.effects = if gas { vec![Effect::ContactConduction, Effect::GasConduction] } else { vec![Effect::ContactConduction] };
     let cfg = HeatConfig::new(&p, material).map_err(heat_err)?;
-    let box_area = bed.box_m[0] * bed.box_m[1];
+    let box_area = bed.periodic.area_m2();
     let area = exposed_areas_m2(bed, p.exposed_area_ray_spacing_m);
     let fractions: Vec<(u32, f64)> = area.iter().enumerate().filter(|(_, a)| **a > 0.0).map(|(i, a)| (i as u32, a / box_area)).collect();
     let src = LaserSource {
@@ -142,7 +143,7 @@ fn run_one(bed: &ThermalBed, modulus: Option<f64>, material: &Material, target_c
     let fin: Vec<f64> = s.final_states.iter().map(|s| s.temperature_k).collect();
     let half = frames.len().checked_sub(2).map(|k| &frames[k]).ok_or_else(|| heat_err("fewer than two frames"))?;
     let late_change_k = fin.iter().zip(half).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    let zs: Vec<f64> = sys.bed.particles.iter().map(|p| p.center_m[2]).collect();
+    let zs: Vec<f64> = sys.bed.centres_m.iter().map(|c| c.z).collect();
     let top = zs.iter().copied().fold(0.0, f64::max);
     let (lo, hi) = (FIT_SLAB.0 * top, FIT_SLAB.1 * top);
     let pts: Vec<(f64, f64)> = (0..zs.len()).filter(|&i| zs[i] > lo && zs[i] < hi).map(|i| (zs[i], fin[i])).collect();
@@ -217,11 +218,11 @@ impl Section for BedConductivity {
         }
         let cfg = HeatConfig::new(&HeatParams::default(), &material).map_err(heat_err)?;
         let k_solid = TEMPERATURES_C.iter().map(|t| cfg.material.conductivity_w_per_m_k.value(t + 273.15)).collect();
-        let top = bed.particles.iter().map(|p| p.center_m[2]).fold(0.0, f64::max);
+        let top = bed.centres_m.iter().map(|c| c.z).fold(0.0, f64::max);
         let (lo, hi) = (FIT_SLAB.0 * top, FIT_SLAB.1 * top);
-        let solid: f64 = bed.particles.iter().map(|p| slab_volume_m3(p.center_m[2], p.radius_m, lo, hi)).sum();
-        let porosity = 1.0 - solid / (bed.box_m[0] * bed.box_m[1] * (hi - lo));
-        Ok(Data { particles: bed.particles.len(), height_m: top, porosity, measured: measured()?, runs, k_solid })
+        let solid: f64 = bed.centres_m.iter().zip(&bed.radii_m).map(|(c, &r)| slab_volume_m3(c.z, r, lo, hi)).sum();
+        let porosity = 1.0 - solid / (bed.periodic.area_m2() * (hi - lo));
+        Ok(Data { particles: bed.len(), height_m: top, porosity, measured: measured()?, runs, k_solid })
     }
 
     fn tables(d: &Data) -> Vec<(&'static str, Table)> {

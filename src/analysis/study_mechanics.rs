@@ -19,11 +19,11 @@
 use super::csv::Table;
 use super::svg::{Plot, Series, Style};
 use super::validate::{Ctx, Error, Section, Verdict, figure_path, table_path};
-use crate::geometry::Vec3;
+use crate::geometry::{Bed, PeriodicBox, Vec3};
 use crate::sinter::{BedSintering, ConstantViscosity, Mechanics, MechanicsParams, NeckLaw, Pokluda, SinterParams, Sinterer, SinteringMechanics, SurfaceTension};
 use crate::thermal::{
-    Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, LaserSource, NetworkParams, Particle, PhaseState, RunParams, Scheme, StepHook, SurfaceLosses,
-    ThermalBed, ThermalMaterial, ThermalSystem, run_with_hook,
+    Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, LaserSource, NetworkParams, PhaseState, RunParams, Scheme, StepHook, SurfaceLosses,
+    ThermalMaterial, ThermalSystem, run_with_hook,
 };
 
 const NAME: &str = "mechanics_error";
@@ -70,7 +70,9 @@ fn thermal_material() -> Result<ThermalMaterial, Error> {
 }
 
 fn system(centres: &[[f64; 3]], material: &ThermalMaterial) -> Result<ThermalSystem, Error> {
-    let bed = ThermalBed { particles: centres.iter().enumerate().map(|(k, &c)| Particle { id: k as u32, center_m: c, radius_m: R }).collect(), box_m: [BOX, BOX] };
+    let n = centres.len();
+    let centres_m = centres.iter().map(|&c| Vec3::from_array(c)).collect();
+    let bed = Bed::wrapped((0..n as u32).collect(), centres_m, vec![R; n], PeriodicBox::new(BOX, BOX)).map_err(|e| Error::Scene(e.to_string()))?;
     let params = NetworkParams {
         contact: Some(ContactConduction { law: ConductanceLaw::BatchelorOBrien, radius: ContactRadiusModel::Lens }),
         gas: None,

@@ -156,8 +156,8 @@ impl Section for Track {
         let hp = g.heat_params();
         let hi = heat_inputs(ctx, &run, &hp)?;
         let (bed, cfg, src) = (&hi.bed, &hi.cfg, &hi.source);
-        let n = bed.particles.len();
-        let ids: Vec<u32> = bed.particles.iter().map(|p| p.id).collect();
+        let n = bed.len();
+        let ids = &bed.ids;
         let index_of = |id: u32| ids.binary_search(&id).map_err(|_| err(format!("particle {id} not in the bed")));
 
         // Analyze outputs.
@@ -189,7 +189,7 @@ impl Section for Track {
         let mut energy = vec![0.0; n];
         let source_energy_j = src.deposit(0.0, src.end_time_s(), &mut energy);
         let rho = cfg.material.density_kg_per_m3;
-        let mass: Vec<f64> = bed.particles.iter().map(|p| rho * 4.0 / 3.0 * std::f64::consts::PI * p.radius_m.powi(3)).collect();
+        let mass: Vec<f64> = bed.radii_m.iter().map(|r| rho * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).collect();
         let start = PhaseState { temperature_k: cfg.preheat_k, melt_fraction: 0.0 };
         let adiabatic: Vec<f64> = (0..n).map(|i| model.state_from_enthalpy(energy[i] / mass[i], start).temperature_k).collect();
         let summary = ctx.runner.output(&run, "absorb", "absorb_summary")?;
@@ -199,8 +199,8 @@ impl Section for Track {
         let half = g.beam_radius_um * 1e-6;
         let bins: Vec<Bin> = (0..lo.len())
             .map(|k| {
-                let inside = bed.particles.iter().enumerate().filter(|(_, p)| {
-                    let (s, w) = (p.center_m[0] - x0, p.center_m[1] - y0);
+                let inside = bed.centres_m.iter().enumerate().filter(|(_, c)| {
+                    let (s, w) = (c.x - x0, c.y - y0);
                     w.abs() <= half && s >= lo[k] && (s < hi_b[k] || (k + 1 == lo.len() && s <= hi_b[k]))
                 });
                 let adiabatic_max_k = inside.map(|(i, _)| adiabatic[i]).fold(f64::NAN, f64::max);
@@ -245,8 +245,8 @@ impl Section for Track {
         }
 
         // Optical depth of the heated zone: particle bottoms, sorted by depth, until ENERGY_QUANTILE of the energy.
-        let top = bed.particles.iter().map(|p| p.center_m[2] + p.radius_m).fold(f64::NEG_INFINITY, f64::max);
-        let mut by_depth: Vec<(f64, f64)> = bed.particles.iter().zip(&energy).map(|(p, &e)| (top - (p.center_m[2] - p.radius_m), e)).collect();
+        let top = bed.centres_m.iter().zip(&bed.radii_m).map(|(c, r)| c.z + r).fold(f64::NEG_INFINITY, f64::max);
+        let mut by_depth: Vec<(f64, f64)> = bed.centres_m.iter().zip(&bed.radii_m).zip(&energy).map(|((c, r), &e)| (top - (c.z - r), e)).collect();
         by_depth.sort_by(|a, b| a.0.total_cmp(&b.0));
         let (mut cum, mut optical_depth_m) = (0.0, 0.0);
         for (d, e) in &by_depth {
@@ -269,7 +269,7 @@ impl Section for Track {
         let particles = ctx.runner.output(&run, "pack", "particles")?;
         let e_contact = crate::stages::bed::scalar("validate", &domain, "domain", "contact_youngs_modulus_pa").map_err(err)?;
         let rbed = crate::stages::absorb::bed_from(&particles, &domain, e_contact).map_err(err)?;
-        if rbed.bed.ids != ids {
+        if rbed.bed.ids != *ids {
             return Err(err("render bed and thermal bed list different particles"));
         }
         // The bar spans the preheat to the end of melting (hotter particles take the top colour).
@@ -282,14 +282,11 @@ impl Section for Track {
             images.push((format!("track_top_{k}"), png(top_view(&rbed, &f, &format!("top view, T at {when}")).map_err(err)?)?));
             images.push((format!("track_cut_{k}"), png(cut_view(&rbed, &f, y0, &format!("cut y = {:.0} um, T at {when}", y0 * 1e6)).map_err(err)?)?));
         }
-        let cut: Vec<(u32, f64, f64, f64, usize)> = bed
-            .particles
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| (p.center_m[1] - y0).abs() <= p.radius_m)
-            .map(|(i, p)| (p.id, p.center_m[0], p.center_m[2], p.radius_m, i))
+        let cut: Vec<(u32, f64, f64, f64, usize)> = (0..n)
+            .filter(|&i| (bed.centres_m[i].y - y0).abs() <= bed.radii_m[i])
+            .map(|i| (bed.ids[i], bed.centres_m[i].x, bed.centres_m[i].z, bed.radii_m[i], i))
             .collect();
-        let max_radius_m = bed.particles.iter().map(|p| p.radius_m).fold(0.0, f64::max);
+        let max_radius_m = bed.max_radius_m();
         Ok(Data {
             particles: n,
             side_m: g.side_mm * 1e-3,

@@ -43,7 +43,7 @@ use super::svg::{Plot, Series, Style};
 use super::track_scene::{TrackGeometry, heat_inputs, track_run};
 use super::validate::{Ctx, Error, Section, Verdict, figure_path, image_path, table_path, verdict};
 use crate::pipeline::table::{f64s, u32s};
-use crate::geometry::{PeriodicBox, Vec3, min_image_coord, wrap_coord};
+use crate::geometry::{Vec3, min_image_coord, wrap_coord};
 use crate::sinter::{ArrheniusViscosity, ConstantViscosity, NeckLaw, Pokluda, ViscosityLaw, pair_radius_m, region_solid_fraction};
 use crate::stages::heat::{DENSIFICATION_VOXELS_PER_RADIUS, ViscosityConfig};
 
@@ -182,10 +182,10 @@ impl Section for TrackSinter {
         let hi = heat_inputs(ctx, &run, &hp)?;
         let (bed, cfg) = (&hi.bed, &hi.cfg);
         let (sc, mech) = (cfg.sintering.as_ref().ok_or_else(|| err("the track scene has no sintering"))?, cfg.mechanics.as_ref().ok_or_else(|| err("the track scene has no mechanics"))?);
-        let n = bed.particles.len();
-        let ids: Vec<u32> = bed.particles.iter().map(|p| p.id).collect();
+        let n = bed.len();
+        let ids = &bed.ids;
         let index_of = |id: u32| ids.binary_search(&id).map_err(|_| err(format!("particle {id} not in the bed")));
-        let box_m = bed.box_m;
+        let (periodic, box_m) = (bed.periodic, bed.periodic.lengths_m());
 
         // Scan segment.
         let summary = ctx.runner.output(&run, "absorb", "absorb_summary")?;
@@ -200,7 +200,7 @@ impl Section for TrackSinter {
         let s = "particle_positions";
         let (pf, pid, px, py, pz, pd) = (u32s(&pos, s, "frame_index")?, u32s(&pos, s, "particle_id")?, f64s(&pos, s, "x_m")?, f64s(&pos, s, "y_m")?, f64s(&pos, s, "z_m")?, f64s(&pos, s, "displacement_m")?);
         let last = pf.iter().copied().max().ok_or_else(|| err("particle_positions is empty"))?;
-        let initial: Vec<[f64; 3]> = bed.particles.iter().map(|p| p.center_m).collect();
+        let initial: Vec<[f64; 3]> = bed.centres_m.iter().map(|c| c.to_array()).collect();
         let mut fin = vec![[f64::NAN; 3]; n];
         let mut disp = vec![f64::NAN; n];
         for r in 0..pf.len() {
@@ -240,13 +240,13 @@ impl Section for TrackSinter {
                 continue;
             }
             let (i, j) = (index_of(ni[r])?, index_of(nj[r])?);
-            let (pi, pj) = (&bed.particles[i], &bed.particles[j]);
-            let a0 = pair_radius_m(pi.radius_m, pj.radius_m);
+            let a0 = pair_radius_m(bed.radii_m[i], bed.radii_m[j]);
             let tau = sc.surface_tension_n_per_m * end_s / (a0 * eta(t_peak[i].max(t_peak[j])));
             let bound = Pokluda.neck_ratio(Pokluda.angle_at_time(tau));
-            // Midpoint of the pair (minimum image).
-            let image = min_image_coord;
-            let mid = [pi.center_m[0] + 0.5 * image(pj.center_m[0] - pi.center_m[0], box_m[0]), pi.center_m[1] + 0.5 * image(pj.center_m[1] - pi.center_m[1], box_m[1]), 0.0];
+            // Midpoint in plan of the pair, c_i + ½ (c_j − c_i) (minimum image).
+            let ci = bed.centres_m[i];
+            let sep = periodic.separation(bed.centres_m[j], ci);
+            let mid = [ci.x + 0.5 * sep.x, ci.y + 0.5 * sep.y, 0.0];
             let neck = Neck { particle_i: ni[r], particle_j: nj[r], neck_radius_m: nr[r], pair_radius_m: a0, distance_m: dist(mid), bound };
             for k in [i, j] {
                 largest[k] = largest[k].max(neck.ratio());
@@ -265,7 +265,7 @@ impl Section for TrackSinter {
         let particles = ctx.runner.output(&run, "pack", "particles")?;
         let e_contact = crate::stages::bed::scalar("validate", &domain, "domain", "contact_youngs_modulus_pa").map_err(err)?;
         let rbed = crate::stages::absorb::bed_from(&particles, &domain, e_contact).map_err(err)?;
-        if rbed.bed.ids != ids {
+        if rbed.bed.ids != *ids {
             return Err(err("render bed and thermal bed list different particles"));
         }
         let fbed = {
@@ -276,9 +276,8 @@ impl Section for TrackSinter {
         let beam_m = g.beam_radius_um * 1e-6;
 
         // Far field: more than FAR_RADII largest radii from every sintered particle.
-        let periodic = PeriodicBox { box_x_m: box_m[0], box_y_m: box_m[1] };
         let v3 = |p: [f64; 3]| Vec3::new(p[0], p[1], p[2]);
-        let r_max = bed.particles.iter().map(|p| p.radius_m).fold(0.0, f64::max);
+        let r_max = bed.max_radius_m();
         let far_m = FAR_RADII * r_max;
         let sintered: Vec<Vec3> = (0..n).filter(|&i| heated[i]).map(|i| v3(initial[i])).collect();
         let far: Vec<bool> = (0..n).map(|i| sintered.iter().all(|&c| periodic.separation(v3(initial[i]), c).norm() > far_m)).collect();
@@ -292,7 +291,7 @@ impl Section for TrackSinter {
             cy * columns + cx
         };
         let col: Vec<usize> = initial.iter().map(|&p| column_of(p)).collect();
-        let radii: Vec<f64> = bed.particles.iter().map(|p| p.radius_m).collect();
+        let radii = &bed.radii_m;
         let mean_r = radii.iter().sum::<f64>() / n.max(1) as f64;
         let voxel_m = mean_r / DENSIFICATION_VOXELS_PER_RADIUS;
         let (c0, c1): (Vec<Vec3>, Vec<Vec3>) = (initial.iter().map(|&p| v3(p)).collect(), fin.iter().map(|&p| v3(p)).collect());
@@ -315,8 +314,8 @@ impl Section for TrackSinter {
                         particles,
                         heated_particles: count(&|q| heated[q]),
                         far: particles > 0 && count(&|q| !far[q]) == 0,
-                        solid_initial: region_solid_fraction(&c0, &radii, periodic, &members, voxel_m),
-                        solid_final: region_solid_fraction(&c1, &radii, periodic, &members, voxel_m),
+                        solid_initial: region_solid_fraction(&c0, radii, periodic, &members, voxel_m),
+                        solid_final: region_solid_fraction(&c1, radii, periodic, &members, voxel_m),
                     }
                 })
                 .collect()

@@ -8,7 +8,8 @@ use super::validate::{Ctx, Error, Scale};
 use crate::pipeline::Material;
 use crate::pipeline::table::{f64s, u32s};
 use crate::stages::heat::{Effect, HeatConfig, HeatParams, bed_from, source_from};
-use crate::thermal::{LaserSource, ThermalBed};
+use crate::geometry::Bed;
+use crate::thermal::LaserSource;
 
 /// The sizes of the track scene at one scale. The full scale is the default
 /// scene's geometry (2000 particles on 0.6 × 0.6 mm², 150 µm beam, 5 W, a
@@ -96,9 +97,10 @@ pub(crate) fn track_run(ctx: &mut Ctx<'_>, side_mm: f64) -> Result<SceneRun, Err
 }
 
 /// The heat inputs of a track run rebuilt from its artifacts: the thermal
-/// bed, the overlap modulus, the configuration and the laser source.
+/// bed (the shared [`Bed`]), the overlap modulus, the configuration and the
+/// laser source.
 pub(crate) struct HeatInputs {
-    pub bed: ThermalBed,
+    pub bed: Bed,
     pub modulus: Option<f64>,
     pub material: Material,
     pub cfg: HeatConfig,
@@ -137,16 +139,16 @@ pub(crate) struct Pool {
 }
 
 /// The melt pool of `melt` (one value per particle of `bed`).
-pub(crate) fn pool(bed: &ThermalBed, melt: &[f64], threshold: f64, scan_y_m: f64) -> Pool {
-    let top = bed.particles.iter().map(|p| p.center_m[2] + p.radius_m).fold(f64::NEG_INFINITY, f64::max);
+pub(crate) fn pool(bed: &Bed, melt: &[f64], threshold: f64, scan_y_m: f64) -> Pool {
+    let top = bed.centres_m.iter().zip(&bed.radii_m).map(|(c, r)| c.z + r).fold(f64::NEG_INFINITY, f64::max);
     let (mut z_lo, mut w_lo, mut w_hi, mut n) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, 0);
-    for (p, &f) in bed.particles.iter().zip(melt) {
+    for ((c, &r), &f) in bed.centres_m.iter().zip(&bed.radii_m).zip(melt) {
         if f > threshold {
             n += 1;
-            z_lo = z_lo.min(p.center_m[2] - p.radius_m);
-            let w = p.center_m[1] - scan_y_m;
-            w_lo = w_lo.min(w - p.radius_m);
-            w_hi = w_hi.max(w + p.radius_m);
+            z_lo = z_lo.min(c.z - r);
+            let w = c.y - scan_y_m;
+            w_lo = w_lo.min(w - r);
+            w_hi = w_hi.max(w + r);
         }
     }
     if n == 0 { Pool::default() } else { Pool { depth_m: top - z_lo, width_m: w_hi - w_lo, molten: n } }
@@ -171,12 +173,17 @@ pub(crate) fn ledger_rows(ctx: &Ctx<'_>, run: &SceneRun) -> Result<Vec<LedgerRow
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::thermal::Particle;
+    use crate::geometry::{PeriodicBox, Vec3};
 
     #[test]
     fn pool_spans_the_molten_particles() {
-        let p = |id, x: f64, y: f64, z: f64| Particle { id, center_m: [x, y, z], radius_m: 10e-6 };
-        let bed = ThermalBed { particles: vec![p(0, 0.0, 0.0, 100e-6), p(1, 0.0, 30e-6, 70e-6), p(2, 0.0, -50e-6, 20e-6)], box_m: [1e-3, 1e-3] };
+        // Centres as given (y = −50 µm is left unwrapped: `pool` reads the bed as it is).
+        let bed = Bed {
+            ids: vec![0, 1, 2],
+            centres_m: vec![Vec3::new(0.0, 0.0, 100e-6), Vec3::new(0.0, 30e-6, 70e-6), Vec3::new(0.0, -50e-6, 20e-6)],
+            radii_m: vec![10e-6; 3],
+            periodic: PeriodicBox::new(1e-3, 1e-3),
+        };
         let q = pool(&bed, &[1.0, 0.9, 0.2], 0.5, 0.0);
         assert_eq!(q.molten, 2);
         // top 110 µm, lowest molten bottom 60 µm; across −10 … 40 µm.

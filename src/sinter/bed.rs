@@ -24,7 +24,6 @@
 use super::contact::{NeckMap, PairStep, PairThermal, Sinterer, pair_key};
 use super::neck::NeckLaw;
 use super::viscosity::ViscosityLaw;
-use crate::geometry::{PeriodicBox, Vec3};
 use crate::thermal::{LinkValues, PhaseState, StepHook, StepView, ThermalError, ThermalSystem};
 
 /// One touching pair of the network.
@@ -56,27 +55,25 @@ pub struct NeckRow {
 
 /// The touching pairs of a network, sorted by their particle ids.
 pub fn touching_contacts(sys: &ThermalSystem) -> Vec<BedContact> {
-    let ps = &sys.bed.particles;
-    let [lx, ly] = sys.bed.box_m;
-    let periodic = PeriodicBox::new(lx, ly);
+    let bed = &sys.bed;
     let mut out: Vec<BedContact> = sys
         .links
         .iter()
         .enumerate()
         .filter_map(|(k, l)| {
             let (i, j) = (l.i as usize, l.j as usize);
-            let (a, b) = (&ps[i], &ps[j]);
+            let (ri, rj) = (bed.radii_m[i], bed.radii_m[j]);
             // The box's minimum image (for |Δ| < 3L/2, as the wrapped centres give,
             // the same numbers as Δ − L·round(Δ/L)).
-            let d = periodic.separation(Vec3::from_array(b.center_m), Vec3::from_array(a.center_m)).norm();
-            (d < a.radius_m + b.radius_m).then_some(BedContact {
+            let d = bed.periodic.separation(bed.centres_m[j], bed.centres_m[i]).norm();
+            (d < ri + rj).then_some(BedContact {
                 link: k,
                 i,
                 j,
                 id_i: l.id_i,
                 id_j: l.id_j,
-                radius_i_m: a.radius_m,
-                radius_j_m: b.radius_m,
+                radius_i_m: ri,
+                radius_j_m: rj,
                 bed_contact_radius_m: l.contact_radius_m,
             })
         })

@@ -150,7 +150,7 @@ use super::viscosity::ViscosityLaw;
 use crate::thermal::{LinkValues, StepHook, StepView, ThermalSystem};
 use crate::dem::contact::{HertzNormal, NormalLaw};
 use crate::geometry::{Bed, ContactPairs, PeriodicBox, Vec3};
-use crate::thermal::{ThermalBed, ThermalError};
+use crate::thermal::ThermalError;
 use std::collections::BTreeMap;
 
 /// Parameters of the mechanics (plain data; defaults in `Default`).
@@ -366,19 +366,10 @@ impl Mechanics<InverseMass, StokesFall, PositionCoulomb> {
         Self::new(params, InverseMass, fall, friction, ids, centres_m, radii_m, periodic, necks)
     }
 
-    /// The default laws for `params` on a thermal bed (its particles and its
-    /// periodic box) whose neck contacts are `necks`.
-    pub fn for_bed(params: MechanicsParams, bed: &ThermalBed, necks: &[BedContact]) -> Result<Self, ThermalError> {
-        let ps = &bed.particles;
-        let [bx, by] = bed.box_m;
-        Self::with_params(
-            params,
-            ps.iter().map(|q| q.id).collect(),
-            ps.iter().map(|q| Vec3::from_array(q.center_m)).collect(),
-            ps.iter().map(|q| q.radius_m).collect(),
-            PeriodicBox::new(bx, by),
-            necks,
-        )
+    /// The default laws for `params` on the bed of a thermal network (its
+    /// particles and its periodic box) whose neck contacts are `necks`.
+    pub fn for_bed(params: MechanicsParams, bed: &Bed, necks: &[BedContact]) -> Result<Self, ThermalError> {
+        Self::with_params(params, bed.ids.clone(), bed.centres_m.clone(), bed.radii_m.clone(), bed.periodic, necks)
     }
 }
 

@@ -67,7 +67,7 @@
 mod checkpoint;
 
 use super::slots::{ABSORB_SUMMARY, ABSORPTION_MAP, DENSIFICATION, DOMAIN, ENERGY_LEDGER, NECKS, PARTICLES, PARTICLE_POSITIONS, PEAK_TEMPERATURE, THERMAL_FRAMES};
-use crate::geometry::Vec3;
+use crate::geometry::{Bed, Vec3};
 use crate::sinter::{
     ArrheniusViscosity, BedSintering, ConstantViscosity, FeedbackSummary, Mechanics, MechanicsParams, MechanicsSummary, NeckRow, Pokluda, SinterParams, Sinterer, SinteringMechanics,
     SinteringMechanicsState, SurfaceTension, ViscosityLaw, region_solid_fraction,
@@ -85,7 +85,7 @@ use crate::pipeline::stage::OutputStream;
 use crate::pipeline::{ConfigError, Material, ParamError, Report, SceneContext, Slot, Stage, StageError, StageIo};
 use crate::thermal::{
     self, Bottom, ConductanceLaw, ContactConduction, ContactRadiusModel, GasGap, LaserSource, NetworkParams, PhaseChange, PhaseState, RunParams,
-    Scheme, SurfaceLosses, TempFunction, ThermalBed, ThermalMaterial, ThermalSystem,
+    Scheme, SurfaceLosses, TempFunction, ThermalMaterial, ThermalSystem,
 };
 use arrow_array::RecordBatch;
 use serde::{Deserialize, Serialize};
@@ -586,22 +586,22 @@ impl HeatConfig {
     }
 }
 
-/// The thermal bed of a `particles` and a `domain` artifact, and the modulus
-/// the overlaps were produced with (the optional `contact_youngs_modulus_pa`
-/// column of `domain`).
-pub fn bed_from(particles: &RecordBatch, domain: &RecordBatch) -> Result<(ThermalBed, Option<f64>), StageError> {
+/// The bed of a `particles` and a `domain` artifact (the shared, validated
+/// [`Bed`] the thermal network is built on), and the modulus the overlaps
+/// were produced with (the optional `contact_youngs_modulus_pa` column of
+/// `domain`).
+pub fn bed_from(particles: &RecordBatch, domain: &RecordBatch) -> Result<(Bed, Option<f64>), StageError> {
     let b = super::bed::bed_from("heat", particles, domain)?;
-    let particles = (0..b.ids.len()).map(|i| thermal::Particle { id: b.ids[i], center_m: b.centres_m[i].to_array(), radius_m: b.radii_m[i] }).collect();
     let modulus = match domain.column_by_name("contact_youngs_modulus_pa") {
         Some(_) => f64s(domain, "domain", "contact_youngs_modulus_pa")?.first().copied(),
         None => None,
     };
-    Ok((ThermalBed { particles, box_m: [b.periodic.box_x_m, b.periodic.box_y_m] }, modulus))
+    Ok((b, modulus))
 }
 
 /// The laser of a scan: beam positions from `absorb_summary`, the fractions
 /// of `absorption_map`, refused when the positions are too far apart.
-pub fn source_from(cfg: &HeatConfig, bed: &ThermalBed, map: &RecordBatch, summary: &RecordBatch) -> Result<LaserSource, StageError> {
+pub fn source_from(cfg: &HeatConfig, bed: &Bed, map: &RecordBatch, summary: &RecordBatch) -> Result<LaserSource, StageError> {
     let bad = |message: String| StageError::Physics { stage: "heat".into(), message };
     let pos_idx = u32s(summary, "absorb_summary", "position_index")?;
     let (xs, ys) = (f64s(summary, "absorb_summary", "x_m")?, f64s(summary, "absorb_summary", "y_m")?);
@@ -624,8 +624,7 @@ pub fn source_from(cfg: &HeatConfig, bed: &ThermalBed, map: &RecordBatch, summar
             )));
         }
     }
-    let ids: Vec<u32> = bed.particles.iter().map(|p| p.id).collect();
-    let index_of = |id: u32| ids.binary_search(&id).ok();
+    let index_of = |id: u32| bed.ids.binary_search(&id).ok();
     let (mp, mid, mf) = (u32s(map, "absorption_map", "position_index")?, u32s(map, "absorption_map", "particle_id")?, f64s(map, "absorption_map", "absorbed_fraction")?);
     let mut fractions: Vec<Vec<(u32, f64)>> = vec![Vec::new(); positions.len()];
     for r in 0..mp.len() {
@@ -906,7 +905,7 @@ pub fn mechanics_rows(frames: &[(u32, f64, Vec<Vec3>)], m: &Mechanics) -> Mechan
 /// `initial_k`: per-particle initial temperatures (`None`: the preheat).
 pub fn simulate(
     cfg: &HeatConfig,
-    bed: ThermalBed,
+    bed: Bed,
     overlap_modulus_pa: Option<f64>,
     initial_k: Option<&[f64]>,
     src: &LaserSource,
@@ -1116,7 +1115,7 @@ pub struct Stopped {
 /// next frame and stops ([`Halt::Stopped`]).
 pub fn simulate_or_stop(
     cfg: &HeatConfig,
-    bed: ThermalBed,
+    bed: Bed,
     overlap_modulus_pa: Option<f64>,
     initial_k: Option<&[f64]>,
     src: &LaserSource,
@@ -1130,10 +1129,10 @@ pub fn simulate_or_stop(
         None => vec![PhaseState { temperature_k: cfg.preheat_k, melt_fraction: 0.0 }; sys.len()],
     };
     if let Some((i, s)) = initial.iter().enumerate().find(|(_, s)| !(s.temperature_k.is_finite() && s.temperature_k > 0.0)) {
-        return Err(thermal::ThermalError::InvalidBed { message: format!("particle {} has initial temperature {} K", sys.bed.particles[i].id, s.temperature_k) }.into());
+        return Err(thermal::ThermalError::InvalidBed { message: format!("particle {} has initial temperature {} K", sys.bed.ids[i], s.temperature_k) }.into());
     }
     let rp = cfg.run_params(src.end_time_s() + cfg.dwell_time_s);
-    let ids: Vec<u32> = sys.bed.particles.iter().map(|p| p.id).collect();
+    let ids: Vec<u32> = sys.bed.ids.clone();
     let new_sintering = || cfg.sintering.as_ref().map(|c| Sintering::new(c, cfg.mechanics.as_ref(), &sys)).transpose();
     let mut sintering = new_sintering()?;
     let mut emitted = Emitted::new(&frames, checkpoints.is_some()).map_err(Halt::Output)?;

@@ -387,14 +387,14 @@ impl<'a, C: Conductance> Runner<'a, C> {
     fn coefficients(&mut self, st: &[PhaseState]) {
         let sys = self.sys;
         let kf = &sys.material.conductivity_w_per_m_k;
-        let ps = &sys.bed.particles;
+        let radii = &sys.bed.radii_m;
         let cond = &self.k.conductivity;
         let law = &self.law;
         let links = self.k.link_w_per_k.par_iter_mut().zip(&sys.links).zip(&self.contact_radius_m).zip(&self.gas_w_per_k).with_min_len(LINK_CHUNK);
         links.for_each(|(((h, l), &a), &gas)| {
             let (i, j) = (l.i as usize, l.j as usize);
             let solid = if a > 0.0 {
-                let g = ContactGeometry { radius_i_m: ps[i].radius_m, radius_j_m: ps[j].radius_m, contact_radius_m: a };
+                let g = ContactGeometry { radius_i_m: radii[i], radius_j_m: radii[j], contact_radius_m: a };
                 law.conductance_w_per_k(&g, cond[i], cond[j])
             } else {
                 0.0
@@ -410,7 +410,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
             let t_i = st[i].temperature_k;
             *floor = match k_floor {
                 Some(kb) if sys.floor_contact_radius_m[i] > 0.0 => {
-                    let g = ContactGeometry { radius_i_m: ps[i].radius_m, radius_j_m: f64::INFINITY, contact_radius_m: sys.floor_contact_radius_m[i] };
+                    let g = ContactGeometry { radius_i_m: radii[i], radius_j_m: f64::INFINITY, contact_radius_m: sys.floor_contact_radius_m[i] };
                     law.conductance_w_per_k(&g, cond[i], kb)
                 }
                 _ => 0.0,
@@ -601,7 +601,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
                 let tk = s.temperature_k;
                 if !(tk.is_finite() && tk > 0.0) {
                     return Err(ThermalError::BlowUp {
-                        particle_id: Some(sys.bed.particles[i].id),
+                        particle_id: Some(sys.bed.ids[i]),
                         time_s: t,
                         cause: format!("temperature {tk} K after a step of {dt} s (enthalpy {} J)", h[i]),
                     });

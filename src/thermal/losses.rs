@@ -13,8 +13,7 @@
 //! a flat, isothermal bed then loses ε σ (T⁴ − T_amb⁴) per unit box area, as
 //! a grey plane would.
 
-use crate::geometry::{min_image_coord as minimum_image, wrap_coord};
-use super::system::ThermalBed;
+use crate::geometry::{Bed, Vec3};
 use serde::Serialize;
 
 /// Stefan–Boltzmann constant σ [W/(m² K⁴)] (CODATA 2018, exact in the 2019 SI).
@@ -64,33 +63,34 @@ impl SurfaceLosses {
 }
 
 /// Exposed (top-view) area of each particle [m²], from downward rays spaced
-/// at most `spacing_m` apart over the box.
-pub fn exposed_areas_m2(bed: &ThermalBed, spacing_m: f64) -> Vec<f64> {
-    let ps = &bed.particles;
-    let mut area = vec![0.0; ps.len()];
-    if ps.is_empty() {
+/// at most `spacing_m` apart over the box: the ray at `(x, y)` hits sphere
+/// `i` when its minimum-image lateral distance ρ to the centre is below `r_i`,
+/// at height `z_i + √(r_i² − ρ²)`.
+pub fn exposed_areas_m2(bed: &Bed, spacing_m: f64) -> Vec<f64> {
+    let mut area = vec![0.0; bed.len()];
+    if bed.is_empty() {
         return area;
     }
-    let [lx, ly] = bed.box_m;
+    let [lx, ly] = bed.periodic.lengths_m();
     let nx = ((lx / spacing_m).ceil() as usize).max(1);
     let ny = ((ly / spacing_m).ceil() as usize).max(1);
     let (dx, dy) = (lx / nx as f64, ly / ny as f64);
     // Column grid: each particle listed in every column its disc touches.
-    let r_max = ps.iter().map(|p| p.radius_m).fold(0.0, f64::max);
+    let r_max = bed.max_radius_m();
     let (cx, cy) = (((lx / (2.0 * r_max)).floor() as usize).max(1), ((ly / (2.0 * r_max)).floor() as usize).max(1));
     let (cw, ch) = (lx / cx as f64, ly / cy as f64);
     let mut columns: Vec<Vec<usize>> = vec![Vec::new(); cx * cy];
-    for (i, p) in ps.iter().enumerate() {
-        let (wx, wy) = (wrap_coord(p.center_m[0], lx), wrap_coord(p.center_m[1], ly));
-        let (x0, x1) = (((wx - p.radius_m) / cw).floor() as i64, ((wx + p.radius_m) / cw).floor() as i64);
-        let (y0, y1) = (((wy - p.radius_m) / ch).floor() as i64, ((wy + p.radius_m) / ch).floor() as i64);
+    for (i, (&c, &r)) in bed.centres_m.iter().zip(&bed.radii_m).enumerate() {
+        let w = bed.periodic.wrap(c);
+        let (x0, x1) = (((w.x - r) / cw).floor() as i64, ((w.x + r) / cw).floor() as i64);
+        let (y0, y1) = (((w.y - r) / ch).floor() as i64, ((w.y + r) / ch).floor() as i64);
         let mut seen = Vec::new();
         for a in x0..=x1 {
             for b in y0..=y1 {
-                let c = a.rem_euclid(cx as i64) as usize * cy + b.rem_euclid(cy as i64) as usize;
-                if !seen.contains(&c) {
-                    seen.push(c);
-                    columns[c].push(i);
+                let cell = a.rem_euclid(cx as i64) as usize * cy + b.rem_euclid(cy as i64) as usize;
+                if !seen.contains(&cell) {
+                    seen.push(cell);
+                    columns[cell].push(i);
                 }
             }
         }
@@ -101,12 +101,12 @@ pub fn exposed_areas_m2(bed: &ThermalBed, spacing_m: f64) -> Vec<f64> {
             let col = ((x / cw) as usize).min(cx - 1) * cy + ((y / ch) as usize).min(cy - 1);
             let mut best: Option<(f64, usize)> = None;
             for &i in &columns[col] {
-                let p = &ps[i];
-                let ex = minimum_image(x - p.center_m[0], lx);
-                let ey = minimum_image(y - p.center_m[1], ly);
-                let rho2 = ex * ex + ey * ey;
-                if rho2 < p.radius_m * p.radius_m {
-                    let top = p.center_m[2] + (p.radius_m * p.radius_m - rho2).sqrt();
+                let (c, r) = (bed.centres_m[i], bed.radii_m[i]);
+                // Only the lateral components of the minimum image are used.
+                let e = bed.periodic.separation(Vec3::new(x, y, c.z), c);
+                let rho2 = e.x * e.x + e.y * e.y;
+                if rho2 < r * r {
+                    let top = c.z + (r * r - rho2).sqrt();
                     if best.is_none_or(|(z, k)| top > z || (top == z && i < k)) {
                         best = Some((top, i));
                     }
@@ -123,20 +123,19 @@ pub fn exposed_areas_m2(bed: &ThermalBed, spacing_m: f64) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::thermal::system::Particle;
+    use crate::geometry::PeriodicBox;
 
     /// Validation: a lone sphere's top view is its disc, π R².
     #[test]
     fn a_lone_sphere_exposes_its_disc_and_a_hidden_one_nothing() {
         let r = 20e-6;
-        let bed = ThermalBed {
-            particles: vec![
-                Particle { id: 0, center_m: [50e-6, 50e-6, r], radius_m: r },
-                Particle { id: 1, center_m: [50e-6, 50e-6, 3.0 * r], radius_m: r },
-                Particle { id: 2, center_m: [150e-6, 150e-6, r], radius_m: r },
-            ],
-            box_m: [200e-6, 200e-6],
-        };
+        let bed = Bed::new(
+            vec![0, 1, 2],
+            vec![Vec3::new(50e-6, 50e-6, r), Vec3::new(50e-6, 50e-6, 3.0 * r), Vec3::new(150e-6, 150e-6, r)],
+            vec![r; 3],
+            PeriodicBox::new(200e-6, 200e-6),
+        )
+        .unwrap();
         let a = exposed_areas_m2(&bed, 0.2e-6);
         let disc = std::f64::consts::PI * r * r;
         assert_eq!(a[0], 0.0);

@@ -5,10 +5,10 @@
 //! [`phase`] (enthalpy and melt fraction with hysteresis), [`conductance`]
 //! (contact conductance laws and the contact radius), [`gas`] (gas-gap
 //! conduction), [`losses`] (convection and radiation of the exposed area),
-//! [`source`] (the moving laser), [`system`] (the bed as a network, links
-//! keyed by particle ids), [`integrate`] (explicit and implicit schemes with
-//! the energy ledger); near pairs come from the shared
-//! [`crate::geometry::ContactPairs`].
+//! [`source`] (the moving laser), [`system`] (the shared
+//! [`crate::geometry::Bed`] as a network, links keyed by particle ids),
+//! [`integrate`] (explicit and implicit schemes with the energy ledger); near
+//! pairs come from the shared [`crate::geometry::ContactPairs`].
 
 pub mod conductance;
 pub mod effective;
@@ -28,7 +28,7 @@ pub use losses::SurfaceLosses;
 pub use phase::{EnthalpyModel, PhaseChange, PhaseState};
 pub use property::TempFunction;
 pub use source::{Keyframe, LaserSource};
-pub use system::{Bottom, ContactConduction, Link, NetworkParams, Parts, Particle, ThermalBed, ThermalMaterial, ThermalSystem};
+pub use system::{Bottom, ContactConduction, Link, NetworkParams, Parts, ThermalMaterial, ThermalSystem};
 
 /// Errors of the heat physics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

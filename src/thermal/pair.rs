@@ -8,7 +8,8 @@ use super::integrate::{RunParams, Scheme, run};
 use super::losses::SurfaceLosses;
 use super::phase::PhaseState;
 use super::source::LaserSource;
-use super::system::{Bottom, ContactConduction, Link, NetworkParams, Parts, Particle, ThermalBed, ThermalMaterial, ThermalSystem};
+use super::system::{Bottom, ContactConduction, Link, NetworkParams, Parts, ThermalMaterial, ThermalSystem};
+use crate::geometry::{Bed, PeriodicBox, Vec3};
 
 /// The pair and how to integrate it.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,12 +37,11 @@ pub struct PairSample {
 /// The network of the pair (no phase change, no losses, adiabatic).
 pub fn pair_system(material: &ThermalMaterial, p: &PairParams) -> ThermalSystem {
     let (r1, r2) = (p.radius_1_m, p.radius_2_m);
-    let bed = ThermalBed {
-        particles: vec![
-            Particle { id: 0, center_m: [0.0, 0.0, r1], radius_m: r1 },
-            Particle { id: 1, center_m: [r1 + r2, 0.0, r1], radius_m: r2 },
-        ],
-        box_m: [100.0 * (r1 + r2), 100.0 * (r1 + r2)],
+    let bed = Bed {
+        ids: vec![0, 1],
+        centres_m: vec![Vec3::new(0.0, 0.0, r1), Vec3::new(r1 + r2, 0.0, r1)],
+        radii_m: vec![r1, r2],
+        periodic: PeriodicBox::new(100.0 * (r1 + r2), 100.0 * (r1 + r2)),
     };
     let params = NetworkParams {
         contact: Some(ContactConduction { law: p.law, radius: ContactRadiusModel::Lens }),
@@ -115,7 +115,12 @@ pub fn analytic_pair(c1_j_per_k: f64, c2_j_per_k: f64, h_w_per_k: f64, t1_k: f64
 /// 355 (1977) 313–333, doi:10.1098/rspa.1977.0100), since each cell of side
 /// 2R carries the flux through one contact.
 pub fn chain_system(material: &ThermalMaterial, n: usize, r: f64, a: f64, t_floor_k: f64) -> ThermalSystem {
-    let particles: Vec<Particle> = (0..n).map(|k| Particle { id: k as u32, center_m: [0.0, 0.0, r + 2.0 * r * k as f64], radius_m: r }).collect();
+    let bed = Bed {
+        ids: (0..n as u32).collect(),
+        centres_m: (0..n).map(|k| Vec3::new(0.0, 0.0, r + 2.0 * r * k as f64)).collect(),
+        radii_m: vec![r; n],
+        periodic: PeriodicBox::new(1.0, 1.0),
+    };
     let links = (1..n)
         .map(|k| Link { i: k as u32 - 1, j: k as u32, id_i: k as u32 - 1, id_j: k as u32, contact_radius_m: a, gas_conductance_w_per_k: 0.0 })
         .collect();
@@ -134,5 +139,5 @@ pub fn chain_system(material: &ThermalMaterial, n: usize, r: f64, a: f64, t_floo
     let parts = Parts { links, floor_contact_radius_m: floor, floor_gas_conductance_w_per_k: vec![0.0; n], exposed_area_m2: vec![0.0; n] };
     let mut material = material.clone();
     material.phase = None;
-    ThermalSystem::from_parts(ThermalBed { particles, box_m: [1.0, 1.0] }, material, params, parts)
+    ThermalSystem::from_parts(bed, material, params, parts)
 }

@@ -1,5 +1,7 @@
 //! A bed as a thermal network: particles with their heat capacity, links
 //! (contacts and gas gaps) keyed by particle ids, floor links, exposed areas.
+//! The bed is the shared [`geometry::Bed`](crate::geometry::Bed) of every
+//! stage (ids, centres, radii, periodic box), validated by [`Bed::validate`].
 
 use super::ThermalError;
 use super::conductance::{ConductanceLaw, ContactRadiusModel};
@@ -7,22 +9,8 @@ use super::gas::GasGap;
 use super::losses::SurfaceLosses;
 use super::phase::{EnthalpyModel, PhaseChange};
 use super::property::TempFunction;
+use crate::geometry::{Bed, ContactPairs};
 use serde::Serialize;
-
-/// One sphere of the bed.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Particle {
-    pub id: u32,
-    pub center_m: [f64; 3],
-    pub radius_m: f64,
-}
-
-/// A bed: spheres in a box periodic in x and y above the floor z = 0.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ThermalBed {
-    pub particles: Vec<Particle>,
-    pub box_m: [f64; 2],
-}
 
 /// Thermal constants of the grains (SI).
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -85,10 +73,12 @@ pub struct Parts {
     pub exposed_area_m2: Vec<f64>,
 }
 
-/// The bed as a thermal network.
+/// The bed as a thermal network; particle `i` of the network is slot `i`
+/// of `bed`.
 #[derive(Clone, Debug)]
 pub struct ThermalSystem {
-    pub bed: ThermalBed,
+    /// The spheres: ids, centres, radii and the periodic box.
+    pub bed: Bed,
     pub material: ThermalMaterial,
     pub params: NetworkParams,
     pub mass_kg: Vec<f64>,
@@ -108,17 +98,11 @@ pub struct ThermalSystem {
 impl ThermalSystem {
     /// Builds the network of a bed: masses, links within the contact or gas
     /// cutoff (minimum image across the periodic sides), floor links, and
-    /// exposed areas.
-    pub fn build(bed: ThermalBed, material: ThermalMaterial, params: NetworkParams) -> Result<Self, ThermalError> {
-        for p in &bed.particles {
-            if !(p.radius_m > 0.0 && p.radius_m.is_finite() && p.center_m.iter().all(|c| c.is_finite())) {
-                return Err(ThermalError::InvalidBed { message: format!("particle {} has radius {} m and centre {:?} m", p.id, p.radius_m, p.center_m) });
-            }
-        }
-        if !(bed.box_m[0] > 0.0 && bed.box_m[1] > 0.0) {
-            return Err(ThermalError::InvalidBed { message: format!("box {:?} m must be > 0", bed.box_m) });
-        }
-        let n = bed.particles.len();
+    /// exposed areas. The bed must satisfy the invariants of [`Bed`]
+    /// (checked here: [`Bed::validate`]).
+    pub fn build(bed: Bed, material: ThermalMaterial, params: NetworkParams) -> Result<Self, ThermalError> {
+        bed.validate().map_err(|e| ThermalError::InvalidBed { message: e.to_string() })?;
+        let n = bed.len();
         let k_ref = material.conductivity_w_per_m_k.value(params.reference_temperature_k);
         let cutoff = |ri: f64, rj: f64| match &params.gas {
             Some(g) => g.cutoff_distance_m(ri, rj),
@@ -126,20 +110,19 @@ impl ThermalSystem {
         };
         let mut links = Vec::new();
         for (i, j, d) in near_pairs(&bed, cutoff)? {
-            let (pi, pj) = (&bed.particles[i], &bed.particles[j]);
-            let contact_radius_m = params.contact.map_or(0.0, |c| c.radius.contact_radius_m(pi.radius_m, pj.radius_m, d));
-            let gas_conductance_w_per_k =
-                params.gas.map_or(0.0, |g| g.pair_conductance_w_per_k(pi.radius_m, pj.radius_m, d, k_ref, k_ref));
+            let (ri, rj) = (bed.radii_m[i], bed.radii_m[j]);
+            let contact_radius_m = params.contact.map_or(0.0, |c| c.radius.contact_radius_m(ri, rj, d));
+            let gas_conductance_w_per_k = params.gas.map_or(0.0, |g| g.pair_conductance_w_per_k(ri, rj, d, k_ref, k_ref));
             if contact_radius_m > 0.0 || gas_conductance_w_per_k > 0.0 {
-                links.push(Link { i: i as u32, j: j as u32, id_i: pi.id, id_j: pj.id, contact_radius_m, gas_conductance_w_per_k });
+                links.push(Link { i: i as u32, j: j as u32, id_i: bed.ids[i], id_j: bed.ids[j], contact_radius_m, gas_conductance_w_per_k });
             }
         }
         let (mut floor_contact_radius_m, mut floor_gas_conductance_w_per_k) = (vec![0.0; n], vec![0.0; n]);
         if let Bottom::Fixed { .. } = params.bottom {
-            for (i, p) in bed.particles.iter().enumerate() {
-                let z = p.center_m[2];
-                floor_contact_radius_m[i] = params.contact.map_or(0.0, |c| c.radius.floor_contact_radius_m(p.radius_m, p.radius_m - z));
-                floor_gas_conductance_w_per_k[i] = params.gas.map_or(0.0, |g| g.floor_conductance_w_per_k(p.radius_m, z, k_ref));
+            for (i, (centre, &r)) in bed.centres_m.iter().zip(&bed.radii_m).enumerate() {
+                let z = centre.z;
+                floor_contact_radius_m[i] = params.contact.map_or(0.0, |c| c.radius.floor_contact_radius_m(r, r - z));
+                floor_gas_conductance_w_per_k[i] = params.gas.map_or(0.0, |g| g.floor_conductance_w_per_k(r, z, k_ref));
             }
         }
         let exposed_area_m2 = if params.losses.is_active() {
@@ -152,14 +135,12 @@ impl ThermalSystem {
     }
 
     /// A network from given links and boundary data (the links sorted by
-    /// (i, j), i < j), e.g. one contact of a prescribed radius.
-    pub fn from_parts(bed: ThermalBed, material: ThermalMaterial, params: NetworkParams, parts: Parts) -> Self {
-        let n = bed.particles.len();
-        let mass_kg: Vec<f64> = bed
-            .particles
-            .iter()
-            .map(|p| material.density_kg_per_m3 * 4.0 / 3.0 * std::f64::consts::PI * p.radius_m.powi(3))
-            .collect();
+    /// (i, j), i < j), e.g. one contact of a prescribed radius. The bed is
+    /// taken as it is (not validated). Masses m = ρ · 4/3 · π r³.
+    pub fn from_parts(bed: Bed, material: ThermalMaterial, params: NetworkParams, parts: Parts) -> Self {
+        let n = bed.len();
+        let mass_kg: Vec<f64> =
+            bed.radii_m.iter().map(|r| material.density_kg_per_m3 * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).collect();
         let Parts { links, floor_contact_radius_m, floor_gas_conductance_w_per_k, exposed_area_m2 } = parts;
         let mut count = vec![0usize; n + 1];
         for l in &links {
@@ -193,11 +174,11 @@ impl ThermalSystem {
     }
 
     pub fn len(&self) -> usize {
-        self.bed.particles.len()
+        self.bed.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.bed.particles.is_empty()
+        self.bed.is_empty()
     }
 
     /// The enthalpy model of the material, with T_ref.
@@ -215,37 +196,28 @@ impl ThermalSystem {
     }
 }
 
-/// Pairs (i, j, d) of bed indices, i < j, whose centre distance d (minimum
+/// Pairs (i, j, d) of bed slots, i < j, whose centre distance d (minimum
 /// image across the periodic sides) is below `cutoff(r_i, r_j)`, sorted by
-/// (i, j): the shared pair list [`crate::geometry::ContactPairs`], built with
-/// the largest surface gap any pair can have under the cutoff and filtered
-/// by each pair's own cutoff.
-fn near_pairs(bed: &ThermalBed, cutoff: impl Fn(f64, f64) -> f64) -> Result<Vec<(usize, usize, f64)>, ThermalError> {
-    use crate::geometry::{Bed, ContactPairs, PeriodicBox, Vec3};
-    let ps = &bed.particles;
-    if ps.is_empty() {
+/// (i, j): the shared pair list [`ContactPairs`] of the (valid) bed, built
+/// with the largest surface gap any pair can have under the cutoff and
+/// filtered by each pair's own cutoff.
+fn near_pairs(bed: &Bed, cutoff: impl Fn(f64, f64) -> f64) -> Result<Vec<(usize, usize, f64)>, ThermalError> {
+    if bed.is_empty() {
         return Ok(Vec::new());
     }
     let invalid = |message: String| ThermalError::InvalidBed { message };
-    let geo = Bed::wrapped_sorted(
-        ps.iter().map(|p| p.id).collect(),
-        ps.iter().map(|p| Vec3::new(p.center_m[0], p.center_m[1], p.center_m[2])).collect(),
-        ps.iter().map(|p| p.radius_m).collect(),
-        PeriodicBox::new(bed.box_m[0], bed.box_m[1]),
-    )
-    .map_err(|e| invalid(e.to_string()))?;
-    let r_max = geo.max_radius_m();
+    let r_max = bed.max_radius_m();
     // A margin of 1e-9 r_max keeps pairs at the cutoff against the rounding of the gap.
     let gap_cutoff = (cutoff(r_max, r_max) - 2.0 * r_max).max(0.0) + 1e-9 * r_max;
-    let pairs = ContactPairs::build(&geo, gap_cutoff).map_err(|e| invalid(e.to_string()))?;
-    let mut index: Vec<(u32, usize)> = ps.iter().enumerate().map(|(i, p)| (p.id, i)).collect();
-    index.sort_unstable();
-    let slot = |id: u32| index[index.binary_search_by_key(&id, |e| e.0).unwrap_or(0)].1;
+    let pairs = ContactPairs::build(bed, gap_cutoff).map_err(|e| invalid(e.to_string()))?;
+    let slots = bed.id_slots();
     let mut out = Vec::new();
     for p in &pairs.pairs {
-        let (a, b) = (slot(p.id_a), slot(p.id_b));
+        let (Some(a), Some(b)) = (slots.slot(p.id_a), slots.slot(p.id_b)) else {
+            return Err(invalid(format!("pair ({}, {}) names a particle the bed lacks", p.id_a, p.id_b)));
+        };
         let d = p.separation_m.norm();
-        if d < cutoff(ps[a].radius_m, ps[b].radius_m) {
+        if d < cutoff(bed.radii_m[a], bed.radii_m[b]) {
             out.push((a.min(b), a.max(b), d));
         }
     }
