@@ -571,8 +571,9 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
             let neighbour_bytes = links * (std::mem::size_of::<crate::thermal::system::Link>() + 2 * std::mem::size_of::<(u32, u32)>()) as f64;
             m.extra.insert("neighbour_structure_bytes_per_particle".into(), neighbour_bytes / particles);
             // The Parquet writer of the streamed frames buffers one row group
-            // (encoded PLAIN: 4 + 8 + 4 + 8 + 8 + 8 bytes a row) whatever the frame count.
-            let row_group_bytes = (crate::pipeline::parquet_io::ROW_GROUP_ROWS * 40) as f64;
+            // of the slot's size (encoded PLAIN: 4 + 8 + 4 + 8 + 8 + 8 bytes a
+            // row) whatever the frame count.
+            let row_group_bytes = (crate::pipeline::parquet_io::row_group_rows("thermal_frames") * 40) as f64;
             m.extra.insert("frames_writer_buffer_bytes_per_particle".into(), row_group_bytes / particles);
             // The laser source's absorbed fractions: one (particle, fraction) per absorption_map row.
             let map_rows = inputs.get("absorption_map").map_or(0, |b| b.num_rows()) as f64;
@@ -1398,8 +1399,8 @@ fn heat_summary(rows: &[Measurement]) -> String {
             (m.peak_rss_bytes as f64 - b) / n,
             x(Some(m), "neighbour_structure_bytes_per_particle"),
             x(Some(m), "laser_source_bytes_per_particle"),
-            crate::pipeline::parquet_io::ROW_GROUP_ROWS,
-            (crate::pipeline::parquet_io::ROW_GROUP_ROWS * 40) as f64 / 1048576.0,
+            crate::pipeline::parquet_io::row_group_rows("thermal_frames"),
+            (crate::pipeline::parquet_io::row_group_rows("thermal_frames") * 40) as f64 / 1048576.0,
             x(Some(m), "frames_writer_buffer_bytes_per_particle"),
             (m.peak_rss_bytes as f64 - b) / n
                 - x(Some(m), "neighbour_structure_bytes_per_particle")
