@@ -513,6 +513,26 @@ fn heat_scene(path: &str) -> Result<HeatScene, Error> {
     Ok(HeatScene { scene, heat })
 }
 
+/// Dwell of the short run whose difference from the full explicit bench
+/// scene (1 s dwell) times the step loop alone [s].
+const SHORT_DWELL_S: f64 = 0.25;
+
+/// [`heat_scene`] with one `[heat]` key set to `value`.
+fn heat_scene_with(path: &str, key: &str, value: f64) -> Result<HeatScene, Error> {
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(path).map_err(usage)?).map_err(usage)?;
+    match t.get_mut("heat") {
+        Some(toml::Value::Table(h)) => {
+            h.insert(key.into(), toml::Value::Float(value));
+        }
+        _ => return Err(usage(format!("{path} has no [heat] table"))),
+    }
+    let mut scene = Scene::parse(&toml::to_string(&t).map_err(usage)?, Path::new(path), &crate::stages::registry())?;
+    let at = scene.plan.iter().position(|p| p.stage.name() == "heat").ok_or_else(|| usage(format!("{path} has no heat stage")))?;
+    let mut rest = scene.plan.split_off(at);
+    let heat = rest.remove(0);
+    Ok(HeatScene { scene, heat })
+}
+
 /// The heat stage's inputs from the store (built on first use by the parent).
 fn heat_inputs(hs: &HeatScene, store: &Path) -> Result<BTreeMap<&'static str, arrow_array::RecordBatch>, Error> {
     let store = Store::open(store);
@@ -566,6 +586,24 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
             }
             m.extra.insert("particles".into(), particles);
             m.extra.insert("stage_seconds".into(), m.seconds);
+            if !implicit && c.label == "default_scene_explicit" {
+                // The step loop's own rate: the same scene with a shorter
+                // dwell, so the difference of the two runs is steps only
+                // (each with its share of the streamed frames), without the
+                // network's build, the gas-gap quadrature and the reading of
+                // the inputs, which both runs share.
+                let short = heat_scene_with(HEAT_EXPLICIT_SCENE, "dwell_time_s", SHORT_DWELL_S)?;
+                let mut io = crate::pipeline::StageIo::new("heat", &inputs, short.heat.stage.outputs(), &progress).with_store(&bench_store);
+                let t0 = std::time::Instant::now();
+                let rs = short.heat.config.run(&mut io).map_err(usage)?;
+                let short_s = t0.elapsed().as_secs_f64();
+                let short_work = report_f64(&rs, "steps") * report_f64(&rs, "links");
+                m.extra.insert("short_dwell_s".into(), SHORT_DWELL_S);
+                m.extra.insert("short_dwell_contact_updates".into(), short_work);
+                m.extra.insert("short_dwell_seconds".into(), short_s);
+                let dt = m.seconds - short_s;
+                m.extra.insert("step_loop_contact_updates_per_s".into(), if dt > 0.0 { (m.work - short_work) / dt } else { f64::NAN });
+            }
             // The network's own arrays: links and the two-sided adjacency.
             let links = report_f64(&r, "links");
             let neighbour_bytes = links * (std::mem::size_of::<crate::thermal::system::Link>() + 2 * std::mem::size_of::<(u32, u32)>()) as f64;
@@ -1371,12 +1409,22 @@ fn heat_summary(rows: &[Measurement]) -> String {
     for t in [1, 2] {
         if let Some(m) = by("default_scene_explicit", t) {
             md.push_str(&format!(
-                "- Explicit, default scene without sintering and mechanics (`stages/bench/heat_explicit.toml`), {t} thread(s): heat stage {:.2} s, {:.0} steps × {:.0} links = {:.3e} contact updates/s{}.\n",
+                "- Explicit, default scene without sintering and mechanics (`stages/bench/heat_explicit.toml`), {t} thread(s): heat stage {:.2} s, {:.0} steps × {:.0} links = {:.3e} contact updates/s over the whole stage; the step loop alone (the difference from the same scene with a {:.2} s dwell, {:.3} s and {:.4e} updates, which shares the network's build, the gas-gap quadrature and the reading of the inputs) {:.3e} contact updates/s{}.\n",
                 m.seconds,
                 x(Some(m), "steps"),
                 x(Some(m), "links"),
                 m.rate(),
-                if t == 2 { format!(" (target ≥ 5e7 on 2 threads: {})", if m.rate() >= 5e7 { "met" } else { "missed" }) } else { String::new() }
+                x(Some(m), "short_dwell_s"),
+                x(Some(m), "short_dwell_seconds"),
+                x(Some(m), "short_dwell_contact_updates"),
+                x(Some(m), "step_loop_contact_updates_per_s"),
+                if t == 2 {
+                    let (stage, lp) = (m.rate(), x(Some(m), "step_loop_contact_updates_per_s"));
+                    let v = |r: f64| if r >= 5e7 { "met" } else { "missed" };
+                    format!(" (target ≥ 5e7 on 2 threads: {} by the step loop, {} by the whole stage)", v(lp), v(stage))
+                } else {
+                    String::new()
+                }
             ));
         }
     }

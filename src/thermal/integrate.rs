@@ -429,14 +429,20 @@ impl<'a, C: Conductance> Runner<'a, C> {
     }
 
     /// min_i m_i c_p(T_i) / Σ_j H_ij (infinite without any conductance).
+    /// A parallel reduction whose result does not depend on its order: the
+    /// minimum of floats is exact, and `f64::min` skips NaN wherever it
+    /// stands.
     fn stability_limit_s(&self, st: &[PhaseState]) -> f64 {
         let cp = &self.sys.material.specific_heat_j_per_kg_k;
-        (0..st.len())
-            .map(|i| {
-                let g = self.k.total_w_per_k[i];
-                if g > 0.0 { self.sys.mass_kg[i] * cp.value(st[i].temperature_k) / g } else { f64::INFINITY }
+        let (total, mass) = (&self.k.total_w_per_k, &self.sys.mass_kg);
+        st.par_iter()
+            .enumerate()
+            .with_min_len(PARTICLE_CHUNK)
+            .map(|(i, s)| {
+                let g = total[i];
+                if g > 0.0 { mass[i] * cp.value(s.temperature_k) / g } else { f64::INFINITY }
             })
-            .fold(f64::INFINITY, f64::min)
+            .reduce(|| f64::INFINITY, f64::min)
     }
 
     fn run(
@@ -597,16 +603,18 @@ impl<'a, C: Conductance> Runner<'a, C> {
             summary.steps += 1;
             summary.smallest_step_s = summary.smallest_step_s.min(dt);
             summary.largest_step_s = summary.largest_step_s.max(dt);
-            for (i, s) in st.iter().enumerate() {
+            // The first particle (lowest index) whose temperature is not a
+            // finite positive number stops the run, whatever the thread count.
+            if let Some(i) = st.par_iter().with_min_len(PARTICLE_CHUNK).position_first(|s| !(s.temperature_k.is_finite() && s.temperature_k > 0.0)) {
+                return Err(ThermalError::BlowUp {
+                    particle_id: Some(sys.bed.ids[i]),
+                    time_s: t,
+                    cause: format!("temperature {} K after a step of {dt} s (enthalpy {} J)", st[i].temperature_k, h[i]),
+                });
+            }
+            // Each particle's peak from its own temperature only.
+            peaks.par_iter_mut().zip(&st).with_min_len(PARTICLE_CHUNK).for_each(|(pk, s)| {
                 let tk = s.temperature_k;
-                if !(tk.is_finite() && tk > 0.0) {
-                    return Err(ThermalError::BlowUp {
-                        particle_id: Some(sys.bed.ids[i]),
-                        time_s: t,
-                        cause: format!("temperature {tk} K after a step of {dt} s (enthalpy {} J)", h[i]),
-                    });
-                }
-                let pk = &mut peaks[i];
                 if tk > pk.max_temperature_k {
                     pk.max_temperature_k = tk;
                     pk.time_of_max_s = t;
@@ -614,7 +622,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
                 if melt_onset.is_some_and(|m| tk >= m) {
                     pk.time_above_melt_onset_s += dt;
                 }
-            }
+            });
             if let Some(hk) = hook.as_deref_mut() {
                 let mut links = LinkValues { contact_radius_m: &mut self.contact_radius_m, gas_conductance_w_per_k: &mut self.gas_w_per_k };
                 hk.after_step(&StepView { time_s: t_start, dt_s: dt, start: &start, end: &st, output_follows: hit }, &mut links)?;
