@@ -1262,6 +1262,8 @@ const HEAT_OPTIMISATIONS: &str = "
 1. **h → T inversion** (`thermal::phase::EnthalpyModel::state_from_enthalpy`). Profile (`perf record -g`, 1 thread, `stages/bench/heat_explicit.toml`): 74 % of the heat stage in the inversion, 15.4 Newton iterations per call on average (53.1e6 iterations for 3.44e6 calls, counted with a temporary counter). Cause: once Newton had converged, its last step (round-off sized) rounded to zero, so the new point equalled the bracket end just set, failed the inside-the-bracket test and fell back to bisection, which then ran ~35 halvings to 1e-13 relative; in the melting range the slope was taken with φ(T) instead of φ_old and missed the latent heat (a 16× too small slope, again bisection). Fix: stop when the Newton step is below the tolerance (before the bracket test), slope from φ_old, the first residual reused. Predicted: 2 residual evaluations per call instead of ~16, the inversion from 74 % to ~15 % of the stage, the stage ~3×. Measured (old and new binaries interleaved, 3 runs each, load average 13): heat stage 3.9–6.3 s → 1.2–1.5 s at 1 thread, 2.8–4.6 s → 0.8–1.9 s at 2 threads; the inversion at 28 % of the remaining profile. Output bytes change (heat VERSION 3): largest |ΔT| 6.1e-10 K over every frame of the explicit bench scene, 7.4e-10 K on the implicit one (the old bisection stopped up to 1e-13 relative from the root; the Newton root is within round-off of the closed-form inverse, `thermal::phase` unit test).
 2. **Parallel regions per step** (`thermal::integrate`). Five rayon regions per step on 2000 particles, split adaptively. Now four: the conductivities of the new temperatures are computed in the pass that inverts h; every parallel loop splits in fixed chunks (512 particles, 2048 links, independent of the thread count; each element depends on its own inputs only, so results are bit-identical at 1 and 2 threads, tests/heat_stage.rs). Predicted: a few per cent at 2 threads (fewer joins). Not separable from 1. under this load.
 3. **Memory: frames streamed** (`StageIo::stream`, `parquet_io::StreamEncoder`, `store::ObjectWriter`). The stage held every frame as rows (`Vec<FrameRow>`, 48 bytes per particle and frame with padding) and then as columns (40 bytes) before the runner encoded them. Now each frame goes to the Parquet encoder as it is computed, into a temporary file of the store that becomes the artifact (same bytes, same hash; fingerprints unchanged). Predicted: −88 bytes per particle and frame (−9.0 kB/particle at 102 frames), plus the writer's buffered row group (65536 rows × 40 bytes = 2.5 MiB encoded, about twice that while it is compressed: +1.3 to +2.6 kB/particle at 2000 particles, fixed whatever the frame and particle counts), net −6.4 to −7.7 kB/particle. Measured (`pbfsim bench --case` children of the memory cases, old and new binaries on one warm store, load average 13–15): heat peak RSS 37.7 → 27.6 MiB; bytes/particle over the inputs baseline 8972 → 4964, i.e. −5.0 kB/particle (the baselines of the two binaries differ by 2.5 MiB, so ±1.3 kB/particle). What remains is the neighbour structure, the laser source's absorbed fractions and the writer's row group (listed apart in the summary line above) and the per-particle state; the 300 bytes/particle target is missed at 2000 particles by the writer's fixed buffer, which smaller row groups for `thermal_frames` would shrink at the price of new artifact bytes (a heat VERSION bump), not done.
+4. **Memory: smaller row groups for the frames** (`parquet_io::row_group_rows`, heat VERSION 6). A heaptrack of the `memory_heat` child showed the streaming writer's open row group at 6.2 MB at its peak (page buffers grown by doubling plus the compressed pages), 3.1 kB/particle at 2000 particles. `thermal_frames` is now written in row groups of 8192 rows instead of 65536. Predicted: an eighth of that buffer, about −2.7 kB/particle. Measured (`memory_heat` and `memory_baseline_inputs` children, old ba889d9 and new binaries one after the other on one store): 2394 → 2081 bytes/particle over the inputs baseline, −313 bytes/particle, far less than predicted; heaptrack's peak overstated the writer's share of the RSS excess in that run. The values are unchanged; the bytes change only for runs of more than 8192 frame rows.
+5. **Stability limit and peaks in parallel** (`thermal::integrate`). The minimum of m c_p / ΣH over particles (exact in any order) and the per-particle peaks and blow-up test (first failing particle by index, `position_first`) were serial loops over the particles every step; now they run in the same fixed 512-particle chunks as the other passes. The ledger's three sums stay serial, because a chunked sum would change their rounding. Predicted: a few per cent of the step loop at 2 threads. Not measured apart: no old binary was timed beside the new one in the same run, and today's host runs the same heat case 1.5× slower than on the day of the figures above. The bytes are unchanged (stage fingerprints).
 ";
 
 /// The log of the tracer's optimisations (issue 14 §3), as
@@ -1736,9 +1738,18 @@ fn run_scaling_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
         let mut scene = Scene::load(&path, &crate::stages::registry())?;
         scene.plan.truncate(k);
         let (t0, cpu0) = (std::time::Instant::now(), process_cpu_seconds());
-        run_scene(&scene, &st, Mode::Run, &Progress::hidden())?;
+        let outcomes = run_scene(&scene, &st, Mode::Run, &Progress::hidden())?;
         extra.insert(format!("{}_s", names[k - 1]), t0.elapsed().as_secs_f64());
         extra.insert(format!("{}_cpu", names[k - 1]), process_cpu_seconds() - cpu0);
+        // The deterministic work of the stage just run, to tell a cost per
+        // step from a step count that grows with N.
+        if let Some(o) = outcomes.iter().find(|o| o.stage == names[k - 1]) {
+            for key in SCALING_WORK_KEYS.iter().filter_map(|(stage, key)| (*stage == o.stage).then_some(*key)) {
+                if let Some(v) = o.report.get(key).and_then(serde_json::Value::as_f64) {
+                    extra.insert(format!("work:{}_{key}", o.stage), v);
+                }
+            }
+        }
     }
     let seconds = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
@@ -1746,15 +1757,37 @@ fn run_scaling_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
     Ok(Measurement { case: c.clone(), work: n, work_unit: "particles".into(), seconds, peak_rss_bytes: peak_rss_bytes(), extra })
 }
 
+/// Report entries of each stage recorded beside its time in the scaling
+/// suite: the step counts and step size that make up the work.
+const SCALING_WORK_KEYS: &[(&str, &str)] = &[
+    ("pack", "step_count"),
+    ("pack", "time_step_s"),
+    ("heat", "steps"),
+    ("heat", "links"),
+    ("heat", "mechanics_updates"),
+    ("heat", "mechanics_sweeps"),
+];
+
+/// Shortest stage time, at every particle count, for which the scaling
+/// section fits an exponent: ten ticks of the CPU clock (USER_HZ = 100) [s].
+const SCALING_RESOLVED_S: f64 = 0.1;
+
 /// The scaling section: wall and CPU seconds per stage against particle
 /// count, with the least-squares exponent of t ∝ N^b per stage.
 fn scaling_summary(rows: &[Measurement], out: &Path) -> Result<String, Error> {
-    let mut stages: Vec<String> = rows.iter().flat_map(|m| m.extra.keys().filter_map(|k| k.strip_suffix("_s").map(str::to_owned))).collect();
+    let timed = |k: &&String| !k.starts_with("work:");
+    let mut stages: Vec<String> = rows.iter().flat_map(|m| m.extra.keys().filter(timed).filter_map(|k| k.strip_suffix("_s").map(str::to_owned))).collect();
     stages.sort();
     stages.dedup();
+    let mut work: Vec<String> = rows.iter().flat_map(|m| m.extra.keys().filter_map(|k| k.strip_prefix("work:").map(str::to_owned))).collect();
+    work.sort();
+    work.dedup();
     let mut csv = String::from("particles");
     for s in &stages {
         csv.push_str(&format!(",{s}_wall_s,{s}_cpu_s"));
+    }
+    for w in &work {
+        csv.push_str(&format!(",{w}"));
     }
     csv.push('\n');
     for m in rows {
@@ -1762,6 +1795,9 @@ fn scaling_summary(rows: &[Measurement], out: &Path) -> Result<String, Error> {
         for s in &stages {
             let (w, c) = (m.extra.get(&format!("{s}_s")), m.extra.get(&format!("{s}_cpu")));
             csv.push_str(&format!(",{:.4},{:.2}", w.copied().unwrap_or(f64::NAN), c.copied().unwrap_or(f64::NAN)));
+        }
+        for w in &work {
+            csv.push_str(&format!(",{:e}", m.extra.get(&format!("work:{w}")).copied().unwrap_or(f64::NAN)));
         }
         csv.push('\n');
     }
@@ -1798,9 +1834,28 @@ fn scaling_summary(rows: &[Measurement], out: &Path) -> Result<String, Error> {
         for s in &stages {
             let pts: Vec<(f64, f64)> =
                 rows.iter().filter_map(|m| m.extra.get(&format!("{s}{suffix}")).map(|&t| (m.work, t))).filter(|p| p.1 > 0.0).collect();
-            md.push_str(&format!(" {:.2} |", if pts.len() >= 2 { fit_exponent(&pts) } else { f64::NAN }));
+            // CPU seconds come in ticks of 0.01 s: a stage that takes a few
+            // ticks at every N has no measurable exponent.
+            let resolved = pts.len() >= 2 && pts.iter().all(|p| p.1 >= SCALING_RESOLVED_S);
+            md.push_str(&if resolved { format!(" {:.2} |", fit_exponent(&pts)) } else { " below resolution |".to_string() });
         }
         md.push('\n');
+    }
+    if !work.is_empty() {
+        md.push_str("\nThe deterministic work behind these times (the stages' own reports):\n\n| particles |");
+        for w in &work {
+            md.push_str(&format!(" {w} |"));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(work.len()));
+        md.push('\n');
+        for m in rows {
+            md.push_str(&format!("| {} |", m.work));
+            for w in &work {
+                md.push_str(&format!(" {:.4e} |", m.extra.get(&format!("work:{w}")).copied().unwrap_or(f64::NAN)));
+            }
+            md.push('\n');
+        }
     }
     std::fs::write(out.join("scaling.csv"), csv).map_err(usage)?;
     Ok(md)
