@@ -506,7 +506,11 @@ struct HeatScene {
 }
 
 fn heat_scene(path: &str) -> Result<HeatScene, Error> {
-    let mut scene = Scene::load(Path::new(path), &crate::stages::registry())?;
+    split_heat(Scene::load(Path::new(path), &crate::stages::registry())?, path)
+}
+
+/// The scene's plan up to `heat`, and `heat` itself.
+fn split_heat(mut scene: Scene, path: &str) -> Result<HeatScene, Error> {
     let at = scene.plan.iter().position(|p| p.stage.name() == "heat").ok_or_else(|| usage(format!("{path} has no heat stage")))?;
     let mut rest = scene.plan.split_off(at);
     let heat = rest.remove(0);
@@ -526,11 +530,7 @@ fn heat_scene_with(path: &str, key: &str, value: f64) -> Result<HeatScene, Error
         }
         _ => return Err(usage(format!("{path} has no [heat] table"))),
     }
-    let mut scene = Scene::parse(&toml::to_string(&t).map_err(usage)?, Path::new(path), &crate::stages::registry())?;
-    let at = scene.plan.iter().position(|p| p.stage.name() == "heat").ok_or_else(|| usage(format!("{path} has no heat stage")))?;
-    let mut rest = scene.plan.split_off(at);
-    let heat = rest.remove(0);
-    Ok(HeatScene { scene, heat })
+    split_heat(Scene::parse(&toml::to_string(&t).map_err(usage)?, Path::new(path), &crate::stages::registry())?, path)
 }
 
 /// The heat stage's inputs from the store (built on first use by the parent).
