@@ -1768,6 +1768,26 @@ const SCALING_WORK_KEYS: &[(&str, &str)] = &[
     ("heat", "mechanics_sweeps"),
 ];
 
+/// A Markdown table with one row per scaling case: its particle count,
+/// then `cell(case, k)` under each of `heads`.
+fn particle_table(heads: &[String], rows: &[Measurement], cell: impl Fn(&Measurement, usize) -> String) -> String {
+    let mut md = String::from("| particles |");
+    for h in heads {
+        md.push_str(&format!(" {h} |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(heads.len()));
+    md.push('\n');
+    for m in rows {
+        md.push_str(&format!("| {} |", m.work));
+        for k in 0..heads.len() {
+            md.push_str(&format!(" {} |", cell(m, k)));
+        }
+        md.push('\n');
+    }
+    md
+}
+
 /// Shortest stage time, at every particle count, for which the scaling
 /// section fits an exponent: ten ticks of the CPU clock (USER_HZ = 100) [s].
 const SCALING_RESOLVED_S: f64 = 0.1;
@@ -1808,54 +1828,32 @@ fn scaling_summary(rows: &[Measurement], out: &Path) -> Result<String, Error> {
          more pipeline call (the ones before are cache hits). Wall seconds, and in brackets the process's CPU seconds (user + system \
          of all threads, from /proc/self/stat at USER_HZ = 100, the Linux ABI's fixed tick), which the load of other jobs disturbs \
          less than the wall time. Timings make bytes irreproducible, hence here and not in VALIDATION.md. Load average (1, 5, 15 \
-         min) when the suite finished: {}.\n\n| particles |",
+         min) when the suite finished: {}.\n\n",
         counts.join(", "),
         load_average()
     );
-    for s in &stages {
-        md.push_str(&format!(" {s} [s] |"));
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(stages.len()));
-    md.push('\n');
-    for m in rows {
-        md.push_str(&format!("| {} |", m.work));
-        for s in &stages {
-            let w = m.extra.get(&format!("{s}_s")).copied().unwrap_or(f64::NAN);
-            match m.extra.get(&format!("{s}_cpu")) {
-                Some(c) => md.push_str(&format!(" {w:.2} ({c:.2}) |")),
-                None => md.push_str(&format!(" {w:.2} |")),
-            }
+    let heads: Vec<String> = stages.iter().map(|s| format!("{s} [s]")).collect();
+    md.push_str(&particle_table(&heads, rows, |m, k| {
+        let w = m.extra.get(&format!("{}_s", stages[k])).copied().unwrap_or(f64::NAN);
+        match m.extra.get(&format!("{}_cpu", stages[k])) {
+            Some(c) => format!("{w:.2} ({c:.2})"),
+            None => format!("{w:.2}"),
         }
-        md.push('\n');
-    }
+    }));
     for (label, suffix) in [("wall", "_s"), ("CPU", "_cpu")] {
         md.push_str(&format!("| fitted exponent b ({label} t ∝ N^b) |"));
         for s in &stages {
-            let pts: Vec<(f64, f64)> =
-                rows.iter().filter_map(|m| m.extra.get(&format!("{s}{suffix}")).map(|&t| (m.work, t))).filter(|p| p.1 > 0.0).collect();
+            let pts: Vec<(f64, f64)> = rows.iter().filter_map(|m| m.extra.get(&format!("{s}{suffix}")).map(|&t| (m.work, t))).collect();
             // CPU seconds come in ticks of 0.01 s: a stage that takes a few
-            // ticks at every N has no measurable exponent.
+            // ticks (or none) at any N has no measurable exponent.
             let resolved = pts.len() >= 2 && pts.iter().all(|p| p.1 >= SCALING_RESOLVED_S);
             md.push_str(&if resolved { format!(" {:.2} |", fit_exponent(&pts)) } else { " below resolution |".to_string() });
         }
         md.push('\n');
     }
     if !work.is_empty() {
-        md.push_str("\nThe deterministic work behind these times (the stages' own reports):\n\n| particles |");
-        for w in &work {
-            md.push_str(&format!(" {w} |"));
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(work.len()));
-        md.push('\n');
-        for m in rows {
-            md.push_str(&format!("| {} |", m.work));
-            for w in &work {
-                md.push_str(&format!(" {:.4e} |", m.extra.get(&format!("work:{w}")).copied().unwrap_or(f64::NAN)));
-            }
-            md.push('\n');
-        }
+        md.push_str("\nThe deterministic work behind these times (the stages' own reports):\n\n");
+        md.push_str(&particle_table(&work, rows, |m, k| format!("{:.4e}", m.extra.get(&format!("work:{}", work[k])).copied().unwrap_or(f64::NAN))));
     }
     std::fs::write(out.join("scaling.csv"), csv).map_err(usage)?;
     Ok(md)
@@ -1901,6 +1899,35 @@ mod cost_tests {
         assert_eq!(c.iter().filter(|c| c.label.starts_with("heat_")).count(), 12);
         assert!(c.iter().any(|c| c.label == "dem_safety_0.25_settle_2e-3"));
         assert_eq!(scaling_cases(true).len(), 2);
+    }
+
+    /// Consistency check of the scaling section: a stage whose time grows as
+    /// N² gets exponent 2.00, one of a few clock ticks "below resolution",
+    /// and the work counts form their own table.
+    #[test]
+    fn scaling_section_fits_resolved_stages_only() {
+        let row = |n: f64| {
+            let extra: BTreeMap<String, f64> = [
+                ("pack_s".to_string(), 1e-6 * n * n),
+                ("pack_cpu".to_string(), 2e-6 * n * n),
+                ("optics_s".to_string(), 0.01),
+                ("optics_cpu".to_string(), 0.0),
+                ("work:pack_step_count".to_string(), 10.0 * n),
+            ]
+            .into_iter()
+            .collect();
+            Measurement { case: case("scaling", &format!("n_{n}"), 2, &[]), work: n, work_unit: "particles".into(), seconds: 1.0, peak_rss_bytes: 0, extra }
+        };
+        let dir = std::env::temp_dir().join(format!("pbfsim_scaling_section_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let md = scaling_summary(&[row(1000.0), row(2000.0)], &dir).unwrap();
+        let csv = std::fs::read_to_string(dir.join("scaling.csv")).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(md.contains("| fitted exponent b (wall t ∝ N^b) | below resolution | 2.00 |"), "{md}");
+        assert!(md.contains("| fitted exponent b (CPU t ∝ N^b) | below resolution | 2.00 |"), "{md}");
+        assert!(md.contains("| particles | pack_step_count |\n|---|---|\n| 1000 | 1.0000e4 |\n| 2000 | 2.0000e4 |"), "{md}");
+        assert!(md.contains("| 2000 | 0.01 (0.00) | 4.00 (8.00) |"), "{md}");
+        assert_eq!(csv.lines().next(), Some("particles,optics_wall_s,optics_cpu_s,pack_wall_s,pack_cpu_s,pack_step_count"));
     }
 
     #[test]
