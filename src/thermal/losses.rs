@@ -14,6 +14,7 @@
 //! a grey plane would.
 
 use crate::geometry::{Bed, Vec3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Stefan–Boltzmann constant σ [W/(m² K⁴)] (CODATA 2018, exact in the 2019 SI).
@@ -62,6 +63,12 @@ impl SurfaceLosses {
     }
 }
 
+/// Rays per parallel task of [`exposed_areas_m2`] (fixed, never derived from
+/// the thread count).
+const RAY_CHUNK: usize = 4096;
+/// Rays whose hits [`exposed_areas_m2`] holds at once (8 bytes each, 256 KiB).
+const RAY_BLOCK: usize = 8 * RAY_CHUNK;
+
 /// Exposed (top-view) area of each particle [m²], from downward rays spaced
 /// at most `spacing_m` apart over the box: the ray at `(x, y)` hits sphere
 /// `i` when its minimum-image lateral distance ρ to the centre is below `r_i`,
@@ -95,26 +102,33 @@ pub fn exposed_areas_m2(bed: &Bed, spacing_m: f64) -> Vec<f64> {
             }
         }
     }
-    for a in 0..nx {
-        for b in 0..ny {
-            let (x, y) = ((a as f64 + 0.5) * dx, (b as f64 + 0.5) * dy);
-            let col = ((x / cw) as usize).min(cx - 1) * cy + ((y / ch) as usize).min(cy - 1);
-            let mut best: Option<(f64, usize)> = None;
-            for &i in &columns[col] {
-                let (c, r) = (bed.centres_m[i], bed.radii_m[i]);
-                // Only the lateral components of the minimum image are used.
-                let e = bed.periodic.separation(Vec3::new(x, y, c.z), c);
-                let rho2 = e.x * e.x + e.y * e.y;
-                if rho2 < r * r {
-                    let top = c.z + (r * r - rho2).sqrt();
-                    if best.is_none_or(|(z, k)| top > z || (top == z && i < k)) {
-                        best = Some((top, i));
-                    }
+    // The rays in parallel, a block at a time (each ray finds its sphere from
+    // the bed alone), their areas added in ray order as before.
+    let hit = |ray: usize| {
+        let (a, b) = (ray / ny, ray % ny);
+        let (x, y) = ((a as f64 + 0.5) * dx, (b as f64 + 0.5) * dy);
+        let col = ((x / cw) as usize).min(cx - 1) * cy + ((y / ch) as usize).min(cy - 1);
+        let mut best: Option<(f64, usize)> = None;
+        for &i in &columns[col] {
+            let (c, r) = (bed.centres_m[i], bed.radii_m[i]);
+            // Only the lateral components of the minimum image are used.
+            let e = bed.periodic.separation(Vec3::new(x, y, c.z), c);
+            let rho2 = e.x * e.x + e.y * e.y;
+            if rho2 < r * r {
+                let top = c.z + (r * r - rho2).sqrt();
+                if best.is_none_or(|(z, k)| top > z || (top == z && i < k)) {
+                    best = Some((top, i));
                 }
             }
-            if let Some((_, i)) = best {
-                area[i] += dx * dy;
-            }
+        }
+        best.map(|(_, i)| i as u32)
+    };
+    let rays = nx * ny;
+    let mut hits = Vec::with_capacity(RAY_BLOCK.min(rays));
+    for start in (0..rays).step_by(RAY_BLOCK) {
+        (start..(start + RAY_BLOCK).min(rays)).into_par_iter().with_min_len(RAY_CHUNK).map(hit).collect_into_vec(&mut hits);
+        for &i in hits.iter().flatten() {
+            area[i as usize] += dx * dy;
         }
     }
     area

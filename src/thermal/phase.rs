@@ -56,12 +56,12 @@ impl PhaseChange {
 
     /// φ_m(T), the melting curve.
     pub fn melt_curve(&self, t_k: f64) -> f64 {
-        ((t_k - self.melt_onset_k) / (self.melt_end_k - self.melt_onset_k)).clamp(0.0, 1.0)
+        ramp(t_k, self.melt_onset_k, self.melt_end_k)
     }
 
     /// φ_c(T), the crystallisation curve.
     pub fn crystallisation_curve(&self, t_k: f64) -> f64 {
-        ((t_k - self.crystallisation_end_k) / (self.crystallisation_onset_k - self.crystallisation_end_k)).clamp(0.0, 1.0)
+        ramp(t_k, self.crystallisation_end_k, self.crystallisation_onset_k)
     }
 
     /// φ(T; φ_old) = min(max(φ_old, φ_m(T)), φ_c(T)).
@@ -83,6 +83,24 @@ impl PhaseChange {
         } else {
             0.0
         }
+    }
+}
+
+/// ((T − a)/(b − a)) clamped to [0, 1], for a < b. Outside (a, b) the value
+/// is returned without the division: for T ≤ a the quotient is ≤ 0 (and
+/// never −0.0, which the clamp would pass through: T − a < 0 is at least an
+/// ulp of T and b − a is a few kelvin, so the quotient does not underflow),
+/// hence exactly +0.0; for T ≥ b, T − a ≥ b − a after rounding, so the
+/// quotient is ≥ 1 and clamps to 1.0. The same bits as the clamped quotient
+/// everywhere (NaN included), with no division for a particle away from the
+/// phase-change ranges, which is most of a bed at every step.
+fn ramp(t_k: f64, a_k: f64, b_k: f64) -> f64 {
+    if t_k <= a_k {
+        0.0
+    } else if t_k >= b_k {
+        1.0
+    } else {
+        ((t_k - a_k) / (b_k - a_k)).clamp(0.0, 1.0)
     }
 }
 
@@ -187,6 +205,25 @@ impl EnthalpyModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Consistency check: `ramp` has the bits of the clamped quotient it
+    /// short-cuts, at and next to both ends (one ulp either side), inside,
+    /// far outside, at ±∞ and NaN, for the PA12 ranges and a wide one.
+    #[test]
+    fn ramp_has_the_bits_of_the_clamped_quotient() {
+        let clamped = |t: f64, a: f64, b: f64| ((t - a) / (b - a)).clamp(0.0, 1.0);
+        for (a, b) in [(451.15, 457.15), (411.15, 423.15), (1e-3, 1e6)] {
+            let mut ts = vec![f64::NEG_INFINITY, f64::INFINITY, f64::NAN, 0.0, -0.0, 1e300, -1e300, 0.5 * (a + b)];
+            for e in [a, b] {
+                ts.extend([e, e.next_up(), e.next_down(), e + 1e-9, e - 1e-9]);
+            }
+            ts.extend((0..1000).map(|k| a - 1.0 + (b - a + 2.0) * k as f64 / 999.0));
+            for t in ts {
+                let (got, want) = (ramp(t, a, b), clamped(t, a, b));
+                assert!(got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()), "T = {t:e} on [{a}, {b}]: {got:e} vs {want:e}");
+            }
+        }
+    }
 
     /// Consistency check against a finite difference of h(T, φ(T)): on the
     /// melting curve (a particle that is melting) the apparent specific heat

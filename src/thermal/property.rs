@@ -15,6 +15,7 @@ pub enum TempFunction {
 impl TempFunction {
     /// The value at `t_k`: linear between the two neighbouring points, the
     /// end value outside the table.
+    #[inline]
     pub fn value(&self, t_k: f64) -> f64 {
         match self {
             TempFunction::Constant(v) => *v,
@@ -35,6 +36,7 @@ impl TempFunction {
 
     /// ∫_{a}^{b} f(T) dT, exact for the piecewise-linear function (trapezoids
     /// between the table points that lie inside [a, b]).
+    #[inline]
     pub fn integral(&self, a_k: f64, b_k: f64) -> f64 {
         match self {
             TempFunction::Constant(v) => v * (b_k - a_k),
@@ -54,6 +56,7 @@ impl TempFunction {
     }
 
     /// The smallest value the function takes.
+    #[inline]
     pub fn min_value(&self) -> f64 {
         match self {
             TempFunction::Constant(v) => *v,

@@ -10,6 +10,7 @@ use super::losses::SurfaceLosses;
 use super::phase::{EnthalpyModel, PhaseChange};
 use super::property::TempFunction;
 use crate::geometry::{Bed, ContactPairs};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Thermal constants of the grains (SI).
@@ -108,22 +109,30 @@ impl ThermalSystem {
             Some(g) => g.cutoff_distance_m(ri, rj),
             None => ri + rj,
         };
-        let mut links = Vec::new();
-        for (i, j, d) in near_pairs(&bed, cutoff)? {
-            let (ri, rj) = (bed.radii_m[i], bed.radii_m[j]);
-            let contact_radius_m = params.contact.map_or(0.0, |c| c.radius.contact_radius_m(ri, rj, d));
-            let gas_conductance_w_per_k = params.gas.map_or(0.0, |g| g.pair_conductance_w_per_k(ri, rj, d, k_ref, k_ref));
-            if contact_radius_m > 0.0 || gas_conductance_w_per_k > 0.0 {
-                links.push(Link { i: i as u32, j: j as u32, id_i: bed.ids[i], id_j: bed.ids[j], contact_radius_m, gas_conductance_w_per_k });
-            }
-        }
+        // Each pair's link (its gas-gap quadrature is the cost) from the pair
+        // alone, in parallel; `collect` keeps the pairs' order.
+        let near = near_pairs(&bed, cutoff)?;
+        let links: Vec<Link> = near
+            .par_iter()
+            .with_min_len(PAIR_CHUNK)
+            .filter_map(|&(i, j, d)| {
+                let (ri, rj) = (bed.radii_m[i], bed.radii_m[j]);
+                let contact_radius_m = params.contact.map_or(0.0, |c| c.radius.contact_radius_m(ri, rj, d));
+                let gas_conductance_w_per_k = params.gas.map_or(0.0, |g| g.pair_conductance_w_per_k(ri, rj, d, k_ref, k_ref));
+                (contact_radius_m > 0.0 || gas_conductance_w_per_k > 0.0)
+                    .then(|| Link { i: i as u32, j: j as u32, id_i: bed.ids[i], id_j: bed.ids[j], contact_radius_m, gas_conductance_w_per_k })
+            })
+            .collect();
         let (mut floor_contact_radius_m, mut floor_gas_conductance_w_per_k) = (vec![0.0; n], vec![0.0; n]);
         if let Bottom::Fixed { .. } = params.bottom {
-            for (i, (centre, &r)) in bed.centres_m.iter().zip(&bed.radii_m).enumerate() {
-                let z = centre.z;
-                floor_contact_radius_m[i] = params.contact.map_or(0.0, |c| c.radius.floor_contact_radius_m(r, r - z));
-                floor_gas_conductance_w_per_k[i] = params.gas.map_or(0.0, |g| g.floor_conductance_w_per_k(r, z, k_ref));
-            }
+            let (centres, radii) = (&bed.centres_m, &bed.radii_m);
+            floor_contact_radius_m.par_iter_mut().zip(floor_gas_conductance_w_per_k.par_iter_mut()).enumerate().with_min_len(PAIR_CHUNK).for_each(
+                |(i, (a, g))| {
+                    let (z, r) = (centres[i].z, radii[i]);
+                    *a = params.contact.map_or(0.0, |c| c.radius.floor_contact_radius_m(r, r - z));
+                    *g = params.gas.map_or(0.0, |gas| gas.floor_conductance_w_per_k(r, z, k_ref));
+                },
+            );
         }
         let exposed_area_m2 = if params.losses.is_active() {
             super::losses::exposed_areas_m2(&bed, params.exposed_area_ray_spacing_m)
@@ -195,6 +204,10 @@ impl ThermalSystem {
         self.links.iter().filter(|l| l.contact_radius_m > 0.0).count()
     }
 }
+
+/// Pairs (or particles) per parallel task of the network's build (fixed,
+/// never derived from the thread count).
+const PAIR_CHUNK: usize = 256;
 
 /// Pairs (i, j, d) of bed slots, i < j, whose centre distance d (minimum
 /// image across the periodic sides) is below `cutoff(r_i, r_j)`, sorted by
