@@ -373,7 +373,7 @@ struct Recording<'a, H: StepHook> {
     inner: &'a mut H,
     /// Per step: (end time, mechanics updates so far, contact radii, gas conductances).
     log: Vec<(f64, u64, Vec<f64>, Vec<f64>)>,
-    updates: Box<dyn Fn(&H) -> u64 + 'a>,
+    updates: Box<dyn Fn(&H) -> u64 + Send + 'a>,
 }
 
 impl<H: StepHook> StepHook for Recording<'_, H> {

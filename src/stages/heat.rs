@@ -75,7 +75,7 @@ use crate::sinter::{
 use crate::pipeline::checkpoint::Checkpointer;
 use crate::pipeline::interrupt;
 use std::borrow::Cow;
-use std::cell::RefCell;
+use std::sync::{Mutex, MutexGuard};
 use std::ops::ControlFlow;
 use crate::pipeline::error::{non_negative, positive};
 use crate::pipeline::material::PropertyValue;
@@ -1026,16 +1026,24 @@ fn frame_rows(b: &RecordBatch) -> Result<Vec<FrameRow>, StageError> {
         .collect())
 }
 
+/// The value behind a mutex shared by the step loop's hook, its frame
+/// callback and its checkpoint saver (one thread at a time: the step loop's;
+/// a mutex only because that loop runs on a worker thread of the pool). A
+/// poisoned lock (a panic elsewhere) still yields the value.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// The sintering hook shared with the checkpoint saver (which reads its
 /// state between steps).
-struct SharedHook<'a>(&'a RefCell<Sintering>);
+struct SharedHook<'a>(&'a Mutex<Sintering>);
 
 impl thermal::StepHook for SharedHook<'_> {
     fn after_step(&mut self, step: &thermal::StepView<'_>, links: &mut thermal::LinkValues<'_>) -> Result<(), thermal::ThermalError> {
-        self.0.borrow_mut().hook().after_step(step, links)
+        lock(self.0).hook().after_step(step, links)
     }
     fn on_frame(&mut self, frame_index: u32, time_s: f64) {
-        self.0.borrow_mut().hook().on_frame(frame_index, time_s)
+        lock(self.0).hook().on_frame(frame_index, time_s)
     }
 }
 
@@ -1043,8 +1051,8 @@ impl thermal::StepHook for SharedHook<'_> {
 /// asked for by Ctrl-C ([`interrupt`]) it stops the run.
 struct Saver<'h, 'a, 'r> {
     handle: &'h mut Checkpointer<'a>,
-    emitted: &'r RefCell<Emitted>,
-    sintering: Option<&'r RefCell<Sintering>>,
+    emitted: &'r Mutex<Emitted>,
+    sintering: Option<&'r Mutex<Sintering>>,
     /// The step of the last state saved by this run.
     saved_step: Option<u64>,
 }
@@ -1052,7 +1060,7 @@ struct Saver<'h, 'a, 'r> {
 impl thermal::RunCheckpoints for Saver<'_, '_, '_> {
     fn due(&mut self, steps: u64) -> bool {
         // Called after every frame: cut a chunk once enough rows are pending.
-        let mut e = self.emitted.borrow_mut();
+        let mut e = lock(self.emitted);
         if e.pending_rows >= FRAME_CHUNK_ROWS {
             if let Err(why) = e.cut_chunk(self.handle) {
                 tracing::warn!("heat: thermal_frames chunk not saved: {why}");
@@ -1061,14 +1069,14 @@ impl thermal::RunCheckpoints for Saver<'_, '_, '_> {
         interrupt::requested() || self.handle.due(steps)
     }
     fn save(&mut self, state: &thermal::RunState) -> ControlFlow<()> {
-        let mut e = self.emitted.borrow_mut();
+        let mut e = lock(self.emitted);
         // The frames since the last chunk become one; earlier chunks are reused.
         let cut = e.cut_chunk(self.handle);
         let s = checkpoint::HeatState {
             thermal: Cow::Borrowed(state),
             frame_chunks: Cow::Borrowed(&e.chunks),
             ledger: Cow::Borrowed(&e.ledger),
-            sintering: self.sintering.map(|h| h.borrow().state()),
+            sintering: self.sintering.map(|h| lock(h).state()),
         };
         match cut.and_then(|()| checkpoint::encode(&s)) {
             Ok(c) => {
@@ -1181,13 +1189,13 @@ pub fn simulate_or_stop(
             }
         }
     }
-    let emitted = RefCell::new(emitted);
-    let sintering = sintering.map(RefCell::new);
+    let emitted = Mutex::new(emitted);
+    let sintering = sintering.map(Mutex::new);
     let mut hook = sintering.as_ref().map(SharedHook);
     let mut saver = checkpoints.map(|handle| Saver { handle, emitted: &emitted, sintering: sintering.as_ref(), saved_step: None });
     let resume = thermal::Resume { from, checkpoints: saver.as_mut().map(|s| s as &mut dyn thermal::RunCheckpoints) };
     let run = thermal::run_resumable(&sys, src, &initial, &rp, hook.as_mut().map(|h| h as &mut dyn thermal::StepHook), resume, &mut |f| {
-        let mut e = emitted.borrow_mut();
+        let mut e = lock(&emitted);
         match frame_batch(f.index, f.time_s, &ids, f.states, f.enthalpy_j) {
             Ok(b) => e.push(b),
             Err(err) => e.failed = e.failed.take().or(Some(err)),
@@ -1203,12 +1211,12 @@ pub fn simulate_or_stop(
         Err(e) => return Err(e.into()),
     };
     drop(saver);
-    let Emitted { rows, stream, ledger, failed, .. } = emitted.into_inner();
+    let Emitted { rows, stream, ledger, failed, .. } = emitted.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
     if let Some(e) = failed {
         return Err(Halt::Output(e));
     }
     let frames = rows.unwrap_or_default();
-    let sintering = sintering.map(RefCell::into_inner);
+    let sintering = sintering.map(|m| m.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner));
     let has_phase = cfg.material.phase.is_some();
     let peaks = summary
         .peaks

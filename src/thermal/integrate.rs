@@ -158,7 +158,7 @@ pub struct LinkValues<'a> {
 }
 
 /// A process advanced beside the heat conduction by operator splitting (module doc).
-pub trait StepHook {
+pub trait StepHook: Send {
     /// After the thermal step `step`; may change the per-link solid contact
     /// radii and gas conductances the next step uses.
     fn after_step(&mut self, step: &StepView<'_>, links: &mut LinkValues<'_>) -> Result<(), ThermalError>;
@@ -195,7 +195,7 @@ pub struct RunState {
 }
 
 /// Where a run saves its states ([`RunState`]); the `heat` stage's store.
-pub trait RunCheckpoints {
+pub trait RunCheckpoints: Send {
     /// Whether to save at the frame just emitted, `steps` steps into the run.
     fn due(&mut self, steps: u64) -> bool;
     /// Saves `state`; `Break` stops the run there ([`ThermalError::Interrupted`]).
@@ -218,7 +218,7 @@ pub fn run(
     src: &LaserSource,
     initial: &[PhaseState],
     p: &RunParams,
-    on_frame: &mut dyn FnMut(&Frame<'_>),
+    on_frame: &mut (dyn FnMut(&Frame<'_>) + Send),
 ) -> Result<RunSummary, ThermalError> {
     run_with_hook(sys, src, initial, p, None, on_frame)
 }
@@ -230,7 +230,7 @@ pub fn run_with_hook(
     initial: &[PhaseState],
     p: &RunParams,
     hook: Option<&mut dyn StepHook>,
-    on_frame: &mut dyn FnMut(&Frame<'_>),
+    on_frame: &mut (dyn FnMut(&Frame<'_>) + Send),
 ) -> Result<RunSummary, ThermalError> {
     run_resumable(sys, src, initial, p, hook, Resume::default(), on_frame)
 }
@@ -245,12 +245,18 @@ pub fn run_resumable(
     p: &RunParams,
     hook: Option<&mut dyn StepHook>,
     resume: Resume<'_>,
-    on_frame: &mut dyn FnMut(&Frame<'_>),
+    on_frame: &mut (dyn FnMut(&Frame<'_>) + Send),
 ) -> Result<RunSummary, ThermalError> {
-    match sys.params.contact.map(|c| c.law) {
+    // The step loop runs on a worker thread of rayon's pool (`scope` runs
+    // its body in place when called from a worker, and otherwise hands it
+    // to one and waits): the parallel passes of each step then start and
+    // join on a worker instead of being injected from outside the pool and
+    // waited for across threads several times a step. The results do not
+    // depend on where the loop runs.
+    rayon::scope(|_| match sys.params.contact.map(|c| c.law) {
         Some(ConductanceLaw::Liggghts) => Runner::new(sys, src, p, LiggghtsArea)?.run(initial, hook, resume, on_frame),
         _ => Runner::new(sys, src, p, BatchelorOBrien)?.run(initial, hook, resume, on_frame),
-    }
+    })
 }
 
 /// Particles per parallel task: a fixed size (never derived from the thread
@@ -261,13 +267,62 @@ const PARTICLE_CHUNK: usize = 512;
 /// Links per parallel task (as [`PARTICLE_CHUNK`]).
 const LINK_CHUNK: usize = 2048;
 
-/// T and φ of every particle from its enthalpy, and the conductivity at the
-/// new T for the next step's coefficients, in one parallel pass.
-fn update_states(model: &EnthalpyModel, kf: &super::property::TempFunction, h: &[f64], mass: &[f64], st: &mut [PhaseState], conductivity: &mut [f64]) {
-    st.par_iter_mut().zip(conductivity.par_iter_mut()).enumerate().with_min_len(PARTICLE_CHUNK).for_each(|(i, (s, k))| {
-        *s = model.state_from_enthalpy(h[i] / mass[i], *s);
-        *k = kf.value(s.temperature_k);
-    });
+/// What the closing pass of a step needs: the model, the conductivity law
+/// and the per-particle arrays it writes.
+struct StepEnd<'s> {
+    model: &'s EnthalpyModel,
+    conductivity_fn: &'s super::property::TempFunction,
+    mass_kg: &'s [f64],
+    melt_onset_k: Option<f64>,
+    /// t at the end of the step [s].
+    time_s: f64,
+    dt_s: f64,
+}
+
+/// The per-particle arrays the closing pass of a step writes.
+struct Particles<'p> {
+    enthalpy_j: &'p mut [f64],
+    states: &'p mut [PhaseState],
+    peaks: &'p mut [Peak],
+    /// The coefficients' conductivity at the new states.
+    conductivity: &'p mut [f64],
+}
+
+impl StepEnd<'_> {
+    /// The closing pass of a step, one parallel pass over the particles:
+    /// `advance` updates each H_i from its own inputs, then T and φ follow
+    /// from H_i, the conductivity at the new T (for the next step's
+    /// coefficients) and the particle's peaks. Returns the lowest index whose
+    /// temperature is not a finite positive number (the minimum of the
+    /// indices, whatever the split), for the run to stop there.
+    fn pass(&self, p: Particles<'_>, advance: impl Fn(usize, &mut f64) + Sync) -> Option<usize> {
+        let Self { model, conductivity_fn: kf, mass_kg: mass, melt_onset_k, time_s: t, dt_s: dt } = *self;
+        let Particles { enthalpy_j: h, states: st, peaks, conductivity } = p;
+        h.par_iter_mut()
+            .zip(st.par_iter_mut())
+            .zip(conductivity.par_iter_mut())
+            .zip(peaks.par_iter_mut())
+            .enumerate()
+            .with_min_len(PARTICLE_CHUNK)
+            .map(|(i, (((hi, s), k), pk))| {
+                advance(i, hi);
+                *s = model.state_from_enthalpy(*hi / mass[i], *s);
+                *k = kf.value(s.temperature_k);
+                let tk = s.temperature_k;
+                if tk > pk.max_temperature_k {
+                    pk.max_temperature_k = tk;
+                    pk.time_of_max_s = t;
+                }
+                if melt_onset_k.is_some_and(|m| tk >= m) {
+                    pk.time_above_melt_onset_s += dt;
+                }
+                (!(tk.is_finite() && tk > 0.0)).then_some(i)
+            })
+            .reduce(|| None, |a, b| match (a, b) {
+                (Some(x), Some(y)) => Some(x.min(y)),
+                (x, y) => x.or(y),
+            })
+    }
 }
 
 /// Per-step coefficients (scratch).
@@ -350,6 +405,9 @@ struct Runner<'a, C: Conductance> {
     contact_radius_m: Vec<f64>,
     /// Gas-path conductance per link: the links' own, or a hook's [W/K].
     gas_w_per_k: Vec<f64>,
+    /// The two particles of each link, packed (8 bytes a link instead of
+    /// the 32 of a [`super::system::Link`]), for the per-step link pass.
+    link_ends: Vec<[u32; 2]>,
 }
 
 impl<'a, C: Conductance> Runner<'a, C> {
@@ -377,22 +435,29 @@ impl<'a, C: Conductance> Runner<'a, C> {
             },
             implicit,
             contact_radius_m: sys.links.iter().map(|l| l.contact_radius_m).collect(),
+            link_ends: sys.links.iter().map(|l| [l.i, l.j]).collect(),
             gas_w_per_k: sys.links.iter().map(|l| l.gas_conductance_w_per_k).collect(),
         })
     }
 
     /// Conductances, losses and net heat rates at the temperatures of `st`
     /// (the conductivities of `st` are already in `self.k.conductivity`:
-    /// [`update_states`] computes them in the pass that yields `st`).
-    fn coefficients(&mut self, st: &[PhaseState]) {
+    /// the closing pass of the step ([`StepEnd::pass`]) computes them with
+    /// `st`), and the explicit stability limit min_i m_i c_p(T_i) / Σ_j H_ij
+    /// (infinite without any conductance) in the same pass over the
+    /// particles. The limit is a parallel reduction whose result does not
+    /// depend on its order: the minimum of floats is exact, and `f64::min`
+    /// skips NaN wherever it stands.
+    fn coefficients(&mut self, st: &[PhaseState]) -> f64 {
         let sys = self.sys;
         let kf = &sys.material.conductivity_w_per_m_k;
+        let cp = &sys.material.specific_heat_j_per_kg_k;
         let radii = &sys.bed.radii_m;
         let cond = &self.k.conductivity;
         let law = &self.law;
-        let links = self.k.link_w_per_k.par_iter_mut().zip(&sys.links).zip(&self.contact_radius_m).zip(&self.gas_w_per_k).with_min_len(LINK_CHUNK);
-        links.for_each(|(((h, l), &a), &gas)| {
-            let (i, j) = (l.i as usize, l.j as usize);
+        let links = self.k.link_w_per_k.par_iter_mut().zip(&self.link_ends).zip(&self.contact_radius_m).zip(&self.gas_w_per_k).with_min_len(LINK_CHUNK);
+        links.for_each(|(((h, &[i, j]), &a), &gas)| {
+            let (i, j) = (i as usize, j as usize);
             let solid = if a > 0.0 {
                 let g = ContactGeometry { radius_i_m: radii[i], radius_j_m: radii[j], contact_radius_m: a };
                 law.conductance_w_per_k(&g, cond[i], cond[j])
@@ -405,42 +470,30 @@ impl<'a, C: Conductance> Runner<'a, C> {
         let losses = &sys.params.losses;
         let links = &self.k.link_w_per_k;
         let bottom = self.bottom_k;
+        let mass = &sys.mass_kg;
         let out = self.k.floor_w_per_k.par_iter_mut().zip(self.k.total_w_per_k.par_iter_mut()).zip(self.k.losses.par_iter_mut()).zip(self.k.flux_w.par_iter_mut());
-        out.enumerate().with_min_len(PARTICLE_CHUNK).for_each(|(i, (((floor, total), loss), flux))| {
-            let t_i = st[i].temperature_k;
-            *floor = match k_floor {
-                Some(kb) if sys.floor_contact_radius_m[i] > 0.0 => {
-                    let g = ContactGeometry { radius_i_m: radii[i], radius_j_m: f64::INFINITY, contact_radius_m: sys.floor_contact_radius_m[i] };
-                    law.conductance_w_per_k(&g, cond[i], kb)
-                }
-                _ => 0.0,
-            } + sys.floor_gas_conductance_w_per_k[i];
-            *loss = losses.rates(sys.exposed_area_m2[i], t_i);
-            let mut g_sum = *floor + loss.convection_w_per_k + loss.radiation_w_per_k;
-            let mut f = bottom.map_or(0.0, |tb| *floor * (tb - t_i)) - loss.convection_w - loss.radiation_w;
-            for &(l, j) in &sys.adjacency[sys.adjacency_start[i]..sys.adjacency_start[i + 1]] {
-                let h = links[l as usize];
-                g_sum += h;
-                f += h * (st[j as usize].temperature_k - t_i);
-            }
-            *total = g_sum;
-            *flux = f;
-        });
-    }
-
-    /// min_i m_i c_p(T_i) / Σ_j H_ij (infinite without any conductance).
-    /// A parallel reduction whose result does not depend on its order: the
-    /// minimum of floats is exact, and `f64::min` skips NaN wherever it
-    /// stands.
-    fn stability_limit_s(&self, st: &[PhaseState]) -> f64 {
-        let cp = &self.sys.material.specific_heat_j_per_kg_k;
-        let (total, mass) = (&self.k.total_w_per_k, &self.sys.mass_kg);
-        st.par_iter()
-            .enumerate()
+        out.enumerate()
             .with_min_len(PARTICLE_CHUNK)
-            .map(|(i, s)| {
-                let g = total[i];
-                if g > 0.0 { mass[i] * cp.value(s.temperature_k) / g } else { f64::INFINITY }
+            .map(|(i, (((floor, total), loss), flux))| {
+                let t_i = st[i].temperature_k;
+                *floor = match k_floor {
+                    Some(kb) if sys.floor_contact_radius_m[i] > 0.0 => {
+                        let g = ContactGeometry { radius_i_m: radii[i], radius_j_m: f64::INFINITY, contact_radius_m: sys.floor_contact_radius_m[i] };
+                        law.conductance_w_per_k(&g, cond[i], kb)
+                    }
+                    _ => 0.0,
+                } + sys.floor_gas_conductance_w_per_k[i];
+                *loss = losses.rates(sys.exposed_area_m2[i], t_i);
+                let mut g_sum = *floor + loss.convection_w_per_k + loss.radiation_w_per_k;
+                let mut f = bottom.map_or(0.0, |tb| *floor * (tb - t_i)) - loss.convection_w - loss.radiation_w;
+                for &(l, j) in &sys.adjacency[sys.adjacency_start[i]..sys.adjacency_start[i + 1]] {
+                    let h = links[l as usize];
+                    g_sum += h;
+                    f += h * (st[j as usize].temperature_k - t_i);
+                }
+                *total = g_sum;
+                *flux = f;
+                if g_sum > 0.0 { mass[i] * cp.value(t_i) / g_sum } else { f64::INFINITY }
             })
             .reduce(|| f64::INFINITY, f64::min)
     }
@@ -450,7 +503,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
         initial: &[PhaseState],
         mut hook: Option<&mut dyn StepHook>,
         resume: Resume<'_>,
-        on_frame: &mut dyn FnMut(&Frame<'_>),
+        on_frame: &mut (dyn FnMut(&Frame<'_>) + Send),
     ) -> Result<RunSummary, ThermalError> {
         let Resume { from, mut checkpoints } = resume;
         let sys = self.sys;
@@ -530,8 +583,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
         let mut dtemp = vec![0.0; n];
         let theta = p.scheme.theta();
         while t < p.end_time_s {
-            self.coefficients(&st);
-            let limit = self.stability_limit_s(&st);
+            let limit = self.coefficients(&st);
             if summary.steps == 0 {
                 summary.initial_stability_limit_s = limit;
             }
@@ -560,24 +612,28 @@ impl<'a, C: Conductance> Runner<'a, C> {
             q.iter_mut().for_each(|x| *x = 0.0);
             ledger.laser_input_j += self.src.deposit(t, t + dt, &mut q);
             let bottom = self.bottom_k;
-            let k = &self.k;
-            if p.scheme == Scheme::Explicit {
+            let t_start = t;
+            t = if hit { out_t } else { t + dt };
+            let end = StepEnd { model: &model, conductivity_fn: kf, mass_kg: mass, melt_onset_k: melt_onset, time_s: t, dt_s: dt };
+            let Coefficients { conductivity, link_w_per_k, floor_w_per_k, total_w_per_k, losses, flux_w } = &mut self.k;
+            let (link_w_per_k, floor_w_per_k, total_w_per_k, losses, flux_w, q) = (&*link_w_per_k, &*floor_w_per_k, &*total_w_per_k, &*losses, &*flux_w, &q);
+            let blown = if p.scheme == Scheme::Explicit {
                 for i in 0..n {
                     let t_i = st[i].temperature_k;
-                    ledger.bottom_flux_j += bottom.map_or(0.0, |tb| dt * k.floor_w_per_k[i] * (tb - t_i));
-                    ledger.convection_loss_j += dt * k.losses[i].convection_w;
-                    ledger.radiation_loss_j += dt * k.losses[i].radiation_w;
+                    ledger.bottom_flux_j += bottom.map_or(0.0, |tb| dt * floor_w_per_k[i] * (tb - t_i));
+                    ledger.convection_loss_j += dt * losses[i].convection_w;
+                    ledger.radiation_loss_j += dt * losses[i].radiation_w;
                 }
-                h.par_iter_mut().zip(&k.flux_w).zip(&q).with_min_len(PARTICLE_CHUNK).for_each(|((hi, f), qi)| *hi += dt * f + qi);
+                end.pass(Particles { enthalpy_j: &mut h, states: &mut st, peaks: &mut peaks, conductivity }, |i, hi| *hi += dt * flux_w[i] + q[i])
             } else {
                 let imp = self.implicit.as_mut().ok_or_else(|| ThermalError::Solver { message: "no factorisation".into() })?;
                 for i in 0..n {
                     let c = mass[i] * model.apparent_specific_heat(st[i]);
-                    imp.values[imp.diag_pos[i]] = c / dt + theta * k.total_w_per_k[i];
-                    dtemp[i] = k.flux_w[i] + q[i] / dt;
+                    imp.values[imp.diag_pos[i]] = c / dt + theta * total_w_per_k[i];
+                    dtemp[i] = flux_w[i] + q[i] / dt;
                 }
                 for (l, &pos) in imp.link_pos.iter().enumerate() {
-                    imp.values[pos] = -theta * k.link_w_per_k[l];
+                    imp.values[pos] = -theta * link_w_per_k[l];
                 }
                 imp.solve(&mut dtemp)?;
                 summary.factorisations += 1;
@@ -585,44 +641,30 @@ impl<'a, C: Conductance> Runner<'a, C> {
                 for i in 0..n {
                     let t_i = st[i].temperature_k;
                     let d = theta * dtemp[i];
-                    ledger.bottom_flux_j += bottom.map_or(0.0, |tb| dt * k.floor_w_per_k[i] * (tb - t_i - d));
-                    ledger.convection_loss_j += dt * (k.losses[i].convection_w + k.losses[i].convection_w_per_k * d);
-                    ledger.radiation_loss_j += dt * (k.losses[i].radiation_w + k.losses[i].radiation_w_per_k * d);
+                    ledger.bottom_flux_j += bottom.map_or(0.0, |tb| dt * floor_w_per_k[i] * (tb - t_i - d));
+                    ledger.convection_loss_j += dt * (losses[i].convection_w + losses[i].convection_w_per_k * d);
+                    ledger.radiation_loss_j += dt * (losses[i].radiation_w + losses[i].radiation_w_per_k * d);
                 }
-                h.par_iter_mut().enumerate().with_min_len(PARTICLE_CHUNK).for_each(|(i, hi)| {
-                    let mut kd = (k.floor_w_per_k[i] + k.losses[i].convection_w_per_k + k.losses[i].radiation_w_per_k) * dtemp[i];
+                end.pass(Particles { enthalpy_j: &mut h, states: &mut st, peaks: &mut peaks, conductivity }, |i, hi| {
+                    let mut kd = (floor_w_per_k[i] + losses[i].convection_w_per_k + losses[i].radiation_w_per_k) * dtemp[i];
                     for &(l, j) in &sys.adjacency[sys.adjacency_start[i]..sys.adjacency_start[i + 1]] {
-                        kd += k.link_w_per_k[l as usize] * (dtemp[i] - dtemp[j as usize]);
+                        kd += link_w_per_k[l as usize] * (dtemp[i] - dtemp[j as usize]);
                     }
-                    *hi += dt * (k.flux_w[i] - theta * kd) + q[i];
-                });
-            }
-            update_states(&model, kf, &h, mass, &mut st, &mut self.k.conductivity);
-            let t_start = t;
-            t = if hit { out_t } else { t + dt };
+                    *hi += dt * (flux_w[i] - theta * kd) + q[i];
+                })
+            };
             summary.steps += 1;
             summary.smallest_step_s = summary.smallest_step_s.min(dt);
             summary.largest_step_s = summary.largest_step_s.max(dt);
             // The first particle (lowest index) whose temperature is not a
             // finite positive number stops the run, whatever the thread count.
-            if let Some(i) = st.par_iter().with_min_len(PARTICLE_CHUNK).position_first(|s| !(s.temperature_k.is_finite() && s.temperature_k > 0.0)) {
+            if let Some(i) = blown {
                 return Err(ThermalError::BlowUp {
                     particle_id: Some(sys.bed.ids[i]),
                     time_s: t,
                     cause: format!("temperature {} K after a step of {dt} s (enthalpy {} J)", st[i].temperature_k, h[i]),
                 });
             }
-            // Each particle's peak from its own temperature only.
-            peaks.par_iter_mut().zip(&st).with_min_len(PARTICLE_CHUNK).for_each(|(pk, s)| {
-                let tk = s.temperature_k;
-                if tk > pk.max_temperature_k {
-                    pk.max_temperature_k = tk;
-                    pk.time_of_max_s = t;
-                }
-                if melt_onset.is_some_and(|m| tk >= m) {
-                    pk.time_above_melt_onset_s += dt;
-                }
-            });
             if let Some(hk) = hook.as_deref_mut() {
                 let mut links = LinkValues { contact_radius_m: &mut self.contact_radius_m, gas_conductance_w_per_k: &mut self.gas_w_per_k };
                 hk.after_step(&StepView { time_s: t_start, dt_s: dt, start: &start, end: &st, output_follows: hit }, &mut links)?;
@@ -667,8 +709,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
         }
         if summary.steps == 0 {
             summary.smallest_step_s = 0.0;
-            self.coefficients(&st);
-            summary.initial_stability_limit_s = self.stability_limit_s(&st);
+            summary.initial_stability_limit_s = self.coefficients(&st);
         }
         summary.peaks = peaks;
         summary.ledger = ledger;
