@@ -199,8 +199,17 @@ pub fn heat_cases(quick: bool) -> Vec<Case> {
     let n_mem = if quick { 2000.0 } else { 8000.0 };
     out.push(case("heat", "memory_pack", 1, &[("particles", n_mem), ("steps", 2000.0)]));
     out.push(case("heat", "memory_heat", 1, &[]));
+    // The same on the bed repeated MEMORY_COPIES times (tiled_heat_inputs):
+    // the slope between the two sizes is the cost per particle.
+    out.push(case("heat", "memory_baseline_inputs_tiled", 1, &[("copies", MEMORY_COPIES)]));
+    out.push(case("heat", "memory_heat_tiled", 1, &[("copies", MEMORY_COPIES)]));
     out
 }
+
+/// How many times the bed is repeated in the larger of the heat memory cases
+/// (4: 6000 added particles, so the ±0.3 MiB scatter of a child's peak RSS
+/// is ±50 bytes/particle of the slope).
+const MEMORY_COPIES: f64 = 4.0;
 
 /// Runs one case in this process (the child side of `pbfsim bench`).
 pub fn run_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
@@ -548,6 +557,38 @@ fn heat_inputs(hs: &HeatScene, store: &Path) -> Result<BTreeMap<&'static str, ar
     Ok(inputs)
 }
 
+/// The heat inputs with the bed repeated `copies` times side by side in y
+/// (copy k at y + k·L_y with ids shifted by k·(max id + 1); the box k times
+/// as wide), the absorption map unchanged, so only the original bed is
+/// heated. A bed `copies` times larger for the memory cases: the difference
+/// of two bed sizes is the cost per added particle, free of the fixed
+/// buffers (frame writer, laser source, allocator arenas) that a single size
+/// cannot tell from per-particle state.
+fn tiled_heat_inputs(
+    mut inputs: BTreeMap<&'static str, arrow_array::RecordBatch>,
+    copies: usize,
+) -> Result<BTreeMap<&'static str, arrow_array::RecordBatch>, Error> {
+    use crate::pipeline::table::{Column, build, f64s, u32s};
+    use crate::stages::slots::{DOMAIN, PARTICLES};
+    if copies <= 1 {
+        return Ok(inputs);
+    }
+    let (p, d) = match (inputs.get("particles"), inputs.get("domain")) {
+        (Some(p), Some(d)) => (p, d),
+        _ => return Err(usage("heat inputs without particles or domain")),
+    };
+    let (ids, x, y, z, r) = (u32s(p, "particles", "particle_id")?, f64s(p, "particles", "x_m")?, f64s(p, "particles", "y_m")?, f64s(p, "particles", "z_m")?, f64s(p, "particles", "radius_m")?);
+    let (bx, by, e) = (f64s(d, "domain", "box_x_m")?[0], f64s(d, "domain", "box_y_m")?[0], f64s(d, "domain", "contact_youngs_modulus_pa")?[0]);
+    let stride = ids.iter().copied().max().unwrap_or(0) + 1;
+    let rep = |v: &[f64], shift: f64| (0..copies).flat_map(|k| v.iter().map(move |a| a + k as f64 * shift)).collect::<Vec<f64>>();
+    let tiled_ids: Vec<u32> = (0..copies as u32).flat_map(|k| ids.iter().map(move |i| i + k * stride)).collect();
+    let particles = build(&PARTICLES, vec![Column::U32(tiled_ids), Column::F64(rep(x, 0.0)), Column::F64(rep(y, by)), Column::F64(rep(z, 0.0)), Column::F64(rep(r, 0.0))])?;
+    let domain = build(&DOMAIN, vec![Column::F64(vec![bx]), Column::F64(vec![by * copies as f64]), Column::F64(vec![e])])?;
+    inputs.insert("particles", particles);
+    inputs.insert("domain", domain);
+    Ok(inputs)
+}
+
 fn report_f64(r: &crate::pipeline::Report, k: &str) -> f64 {
     r.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
 }
@@ -555,10 +596,11 @@ fn report_f64(r: &crate::pipeline::Report, k: &str) -> f64 {
 /// The heat suite's cases, in the child.
 fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
     match c.label.as_str() {
-        "default_scene_explicit" | "default_scene_implicit" | "memory_heat" => {
+        "default_scene_explicit" | "default_scene_implicit" | "memory_heat" | "memory_heat_tiled" => {
             let implicit = c.args.get("implicit").copied().unwrap_or(0.0) > 0.0;
             let hs = heat_scene(if implicit { HEAT_IMPLICIT_SCENE } else { HEAT_EXPLICIT_SCENE })?;
-            let inputs = heat_inputs(&hs, store)?;
+            let copies = c.args.get("copies").copied().unwrap_or(1.0) as usize;
+            let inputs = tiled_heat_inputs(heat_inputs(&hs, store)?, copies)?;
             let particles = inputs.get("particles").map_or(0, |b| b.num_rows()) as f64;
             let progress = Progress::hidden();
             // As the runner does: outputs streamed into the store (the frames).
@@ -593,10 +635,17 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
                 // network's build, the gas-gap quadrature and the reading of
                 // the inputs, which both runs share.
                 let short = heat_scene_with(HEAT_EXPLICIT_SCENE, "dwell_time_s", SHORT_DWELL_S)?;
-                let mut io = crate::pipeline::StageIo::new("heat", &inputs, short.heat.stage.outputs(), &progress).with_store(&bench_store);
-                let t0 = std::time::Instant::now();
-                let rs = short.heat.config.run(&mut io).map_err(usage)?;
-                let short_s = t0.elapsed().as_secs_f64();
+                // The fastest of three short runs, as the parent keeps the
+                // fastest of three children for the full one: the step loop's
+                // rate is a difference of the two.
+                let mut short_s = f64::INFINITY;
+                let mut rs = Default::default();
+                for _ in 0..3 {
+                    let mut io = crate::pipeline::StageIo::new("heat", &inputs, short.heat.stage.outputs(), &progress).with_store(&bench_store);
+                    let t0 = std::time::Instant::now();
+                    rs = short.heat.config.run(&mut io).map_err(usage)?;
+                    short_s = short_s.min(t0.elapsed().as_secs_f64());
+                }
                 let short_work = report_f64(&rs, "steps") * report_f64(&rs, "links");
                 m.extra.insert("short_dwell_s".into(), SHORT_DWELL_S);
                 m.extra.insert("short_dwell_contact_updates".into(), short_work);
@@ -604,9 +653,12 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
                 let dt = m.seconds - short_s;
                 m.extra.insert("step_loop_contact_updates_per_s".into(), if dt > 0.0 { (m.work - short_work) / dt } else { f64::NAN });
             }
-            // The network's own arrays: links and the two-sided adjacency.
+            // The network's own arrays: links and the two-sided adjacency, and
+            // the step loop's per-link conductance, contact radius and gas
+            // conductance (three f64 per link).
             let links = report_f64(&r, "links");
-            let neighbour_bytes = links * (std::mem::size_of::<crate::thermal::system::Link>() + 2 * std::mem::size_of::<(u32, u32)>()) as f64;
+            let neighbour_bytes =
+                links * (std::mem::size_of::<crate::thermal::system::Link>() + 2 * std::mem::size_of::<(u32, u32)>() + 3 * std::mem::size_of::<f64>()) as f64;
             m.extra.insert("neighbour_structure_bytes_per_particle".into(), neighbour_bytes / particles);
             // The Parquet writer of the streamed frames buffers one row group
             // of the slot's size (encoded PLAIN: 4 + 8 + 4 + 8 + 8 + 8 bytes a
@@ -623,9 +675,10 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
             let material = Material::load(Path::new(PA12))?;
             Ok(time(c.clone(), "particles", || (std::hint::black_box(&material).file.as_os_str().len() as f64, BTreeMap::new())))
         }
-        "memory_baseline_inputs" => {
+        "memory_baseline_inputs" | "memory_baseline_inputs_tiled" => {
             let hs = heat_scene(DEFAULT_SCENE)?;
-            let inputs = heat_inputs(&hs, store)?;
+            let copies = c.args.get("copies").copied().unwrap_or(1.0) as usize;
+            let inputs = tiled_heat_inputs(heat_inputs(&hs, store)?, copies)?;
             let particles = inputs.get("particles").map_or(0, |b| b.num_rows()) as f64;
             let mut m = time(c.clone(), "particles", || (particles, BTreeMap::new()));
             m.extra.insert("particles".into(), particles);
@@ -1264,6 +1317,10 @@ const HEAT_OPTIMISATIONS: &str = "
 3. **Memory: frames streamed** (`StageIo::stream`, `parquet_io::StreamEncoder`, `store::ObjectWriter`). The stage held every frame as rows (`Vec<FrameRow>`, 48 bytes per particle and frame with padding) and then as columns (40 bytes) before the runner encoded them. Now each frame goes to the Parquet encoder as it is computed, into a temporary file of the store that becomes the artifact (same bytes, same hash; fingerprints unchanged). Predicted: −88 bytes per particle and frame (−9.0 kB/particle at 102 frames), plus the writer's buffered row group (65536 rows × 40 bytes = 2.5 MiB encoded, about twice that while it is compressed: +1.3 to +2.6 kB/particle at 2000 particles, fixed whatever the frame and particle counts), net −6.4 to −7.7 kB/particle. Measured (`pbfsim bench --case` children of the memory cases, old and new binaries on one warm store, load average 13–15): heat peak RSS 37.7 → 27.6 MiB; bytes/particle over the inputs baseline 8972 → 4964, i.e. −5.0 kB/particle (the baselines of the two binaries differ by 2.5 MiB, so ±1.3 kB/particle). What remains is the neighbour structure, the laser source's absorbed fractions and the writer's row group (listed apart in the summary line above) and the per-particle state; the 300 bytes/particle target is missed at 2000 particles by the writer's fixed buffer, which smaller row groups for `thermal_frames` would shrink at the price of new artifact bytes (a heat VERSION bump), not done.
 4. **Memory: smaller row groups for the frames** (`parquet_io::row_group_rows`, heat VERSION 6). A heaptrack of the `memory_heat` child showed the streaming writer's open row group at 6.2 MB at its peak (page buffers grown by doubling plus the compressed pages), 3.1 kB/particle at 2000 particles. `thermal_frames` is now written in row groups of 8192 rows instead of 65536. Predicted: an eighth of that buffer, about −2.7 kB/particle. Measured (`memory_heat` and `memory_baseline_inputs` children, old ba889d9 and new binaries one after the other on one store): 2394 → 2081 bytes/particle over the inputs baseline, −313 bytes/particle, far less than predicted; heaptrack's peak overstated the writer's share of the RSS excess in that run. The values are unchanged; the bytes change only for runs of more than 8192 frame rows.
 5. **Stability limit and peaks in parallel** (`thermal::integrate`). The minimum of m c_p / ΣH over particles (exact in any order) and the per-particle peaks and blow-up test (first failing particle by index, `position_first`) were serial loops over the particles every step; now they run in the same fixed 512-particle chunks as the other passes. The ledger's three sums stay serial, because a chunked sum would change their rounding. Predicted: a few per cent of the step loop at 2 threads. Not measured apart: no old binary was timed beside the new one in the same run, and today's host runs the same heat case 1.5× slower than on the day of the figures above. The bytes are unchanged (stage fingerprints).
+6. **The step loop on a worker of the pool; three passes a step instead of six** (`thermal::integrate::run_resumable`, `StepEnd::pass`). Profile of 87f2227 (`perf record`, 2 threads, explicit bench scene): about 20 % of the samples in the kernel's scheduler (`sched_yield`, `__schedule`, futex wake-ups), 0.32 s of system time in a 1.4 s child. Every parallel pass was injected into rayon's pool from the main thread, which slept until the pass had finished, six times a step. Now the whole loop runs inside `rayon::scope`, on a worker, so each pass splits and joins inside the pool. The stability limit became a min-reduction of the coefficients' particle pass, and the enthalpy update, the h → T inversion, the conductivity, the peaks and the blow-up test became one pass (the lowest failing index is a min-reduction, so it names the same particle at any thread count). The frame callback, the hooks and the checkpoint saver must be `Send` for this; the heat stage's shared state is behind a `Mutex` instead of a `RefCell`. Predicted: most of the scheduler's share at 2 threads, a few per cent at 1. Measured (old 87f2227 and new binaries interleaved, 5 runs each, fastest run of each): step loop 2.24e7 → 2.57e7 contact updates/s at 1 thread, 3.26e7 → 4.25e7 at 2; system time of the child 0.32 → 0.05 s.
+7. **Fewer divisions in the inversion; the network built in parallel** (`thermal::phase::ramp`, `ThermalSystem::build`, `losses::exposed_areas_m2`). The melting and crystallisation curves divided (T − a)/(b − a) and clamped it at every residual; outside (a, b) the clamped value is exactly 0 or 1 and is now returned without the division (unit test: same bits at and one ulp beside both ends, at ±∞ and NaN). Most of a bed is away from both ranges at every step. The gas-gap quadrature of every link and floor link and the exposed-area rays (each a function of the bed alone) now run in parallel, collected in their serial order. Predicted: a few per cent of the step loop, and the fixed cost of the stage (0.33 s at 2 threads, about a third of it) nearly halved at 2 threads. Measured (same procedure): the 0.25 s-dwell run, mostly that fixed cost, 0.328 → 0.226 s at 2 threads; the whole stage 0.665 → 0.596 s.
+8. **Packed link ends** (`thermal::integrate::Runner::link_ends`). The link pass read each whole 32-byte `Link` for its two indices; it now reads them from a `Vec<[u32; 2]>`, 8 bytes a link (+38 bytes/particle at 4.8 links per particle). Predicted: the pass streams a quarter of the bytes for the indices; the gain is the share of memory traffic in the pass. Measured (same procedure, 6 runs): step loop 2.77e7 → 3.32e7 at 1 thread, 3.84e7 → 4.63e7 at 2. These two binaries carried temporary timers around the passes (the binaries of items 6 and 7 did not). Without the timers the same code runs the loop about 18 % slower, a code-generation effect (inlining or code placement) that was reproduced twice and not understood, and is not exploited: the committed code has no timers. Items 6–8 together, clean binaries (87f2227 against the final one, 8 interleaved runs): step loop 2.22e7 → 2.77e7 at 1 thread, 3.23e7 → 3.86e7 at 2; whole stage 1.08 → 0.91 s and 0.80 → 0.60 s. Artifacts unchanged: the default, explicit and implicit bench scenes hash-identical at 1 and 2 threads against 87f2227, and the stage fingerprints pass.
+Tried and not kept: packed temperatures for the neighbour gathers (no measurable change); each link's H computed at both of its ends in the particle pass instead of a separate link pass (one pass and one join fewer per step, but the loop ran 40 % slower at 1 thread); smaller parallel tasks (128 particles, 512 links; no change).
 ";
 
 /// The log of the tracer's optimisations (issue 14 §3), as
@@ -1481,6 +1538,22 @@ fn heat_summary(rows: &[Measurement]) -> String {
                 - x(Some(m), "neighbour_structure_bytes_per_particle")
                 - x(Some(m), "laser_source_bytes_per_particle")
                 - x(Some(m), "frames_writer_buffer_bytes_per_particle")
+        ));
+    }
+    let rss = |label: &str| by(label, 1).map(|m| (m.peak_rss_bytes as f64, x(Some(m), "particles")));
+    if let (Some((h1, n1)), Some((b1, _)), Some((h2, n2)), Some((b2, _)), Some(m2)) =
+        (rss("memory_heat"), rss("memory_baseline_inputs"), rss("memory_heat_tiled"), rss("memory_baseline_inputs_tiled"), by("memory_heat_tiled", 1))
+    {
+        let slope = ((h2 - b2) - (h1 - b1)) / (n2 - n1);
+        let neighbours = x(Some(m2), "neighbour_structure_bytes_per_particle");
+        md.push_str(&format!(
+            "- Memory, heat per particle: the same bed repeated {MEMORY_COPIES} times side by side ({n2:.0} particles, heated on the original part only) takes {:.1} MiB − {:.1} MiB for its inputs; the slope between the two sizes, ((heat − inputs) at {n2:.0} − the same at {n1:.0}) / {:.0} particles, is **{slope:.0} bytes per added particle**, free of the fixed buffers above. Of it the neighbour structure (links, two-sided adjacency and the step loop's three per-link values, {:.2} links per particle) is {neighbours:.0} bytes/particle, so the per-particle state is {:.0} bytes/particle (target ≤ 300 + neighbour structure: {}).\n",
+            h2 / 1048576.0,
+            b2 / 1048576.0,
+            n2 - n1,
+            x(Some(m2), "links") / n2,
+            slope - neighbours,
+            if slope - neighbours <= 300.0 { "met" } else { "missed" }
         ));
     }
     md
