@@ -15,6 +15,6 @@ mod vector;
 pub use bed::{Bed, BedError, IdSlots, ParticleFault};
 pub use grid::{AxisNeighbours, CellGrid, CellList};
 pub use insertion::SphereInsertion;
-pub use pairs::{ContactPair, ContactPairs, PairsError};
+pub use pairs::{ContactPair, ContactPairs, PairsError, for_each_pair};
 pub use periodic::{min_image_coord, period_shift, wrap_coord, PeriodicBox, FLOOR_Z_M};
 pub use vector::Vec3;

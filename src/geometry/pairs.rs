@@ -42,6 +42,48 @@ pub enum PairsError {
     ReachTooLong { reach_m: f64, half_period_m: f64 },
 }
 
+/// Visits every pair of `bed` with a surface gap of at most `gap_cutoff_m`
+/// once, found on a [`CellGrid`] of cells `2 r_max + cutoff`: `visit(a, b,
+/// separation, gap)` with `a`, `b` the slots of the smaller and the larger id,
+/// `separation` the minimum image `c_b − c_a` and `gap` = |separation| − r_a
+/// − r_b. The order of the visits is that of the cell search, not sorted.
+/// [`ContactPairs::build`] keeps every pair; a caller that needs fewer
+/// (the thermal network keeps (slot, slot, distance) of the pairs within
+/// its own cutoff) can keep only those instead of the whole list.
+pub fn for_each_pair(bed: &Bed, gap_cutoff_m: f64, mut visit: impl FnMut(usize, usize, Vec3, f64)) -> Result<(), PairsError> {
+    if !(gap_cutoff_m.is_finite() && gap_cutoff_m >= 0.0) {
+        return Err(PairsError::BadCutoff { gap_cutoff_m });
+    }
+    if bed.is_empty() {
+        return Ok(());
+    }
+    let reach = 2.0 * bed.max_radius_m() + gap_cutoff_m;
+    let half_period_m = 0.5 * bed.periodic.min_period_m();
+    if !(reach < half_period_m) {
+        return Err(PairsError::ReachTooLong { reach_m: reach, half_period_m });
+    }
+    let z0 = bed.centres_m.iter().map(|c| c.z).fold(f64::INFINITY, f64::min);
+    let z1 = bed.centres_m.iter().map(|c| c.z).fold(f64::NEG_INFINITY, f64::max);
+    let grid = CellGrid::new(bed.periodic, z0, z1, reach);
+    let cells = CellList::build(&grid, &bed.centres_m);
+    for (i, &ci) in bed.centres_m.iter().enumerate() {
+        grid.for_each_neighbour(grid.coords(ci), |c| {
+            for &j in cells.cell(c) {
+                let j = j as usize;
+                if j == i || bed.ids[j] < bed.ids[i] {
+                    continue;
+                }
+                let d = bed.periodic.separation(bed.centres_m[j], ci);
+                let gap = d.norm() - bed.radii_m[i] - bed.radii_m[j];
+                if gap <= gap_cutoff_m {
+                    visit(i, j, d, gap);
+                }
+            }
+        });
+    }
+    Ok(())
+}
+
 /// Pairs sorted by `(id_a, id_b)` (see the module documentation).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ContactPairs {
@@ -54,39 +96,12 @@ impl ContactPairs {
     /// All pairs of `bed` with a gap of at most `gap_cutoff_m`, found on a
     /// [`CellGrid`] of cells `2 r_max + cutoff`. `bed` must be valid.
     pub fn build(bed: &Bed, gap_cutoff_m: f64) -> Result<Self, PairsError> {
-        if !(gap_cutoff_m.is_finite() && gap_cutoff_m >= 0.0) {
-            return Err(PairsError::BadCutoff { gap_cutoff_m });
-        }
-        let mut out = Self { gap_cutoff_m, pairs: vec![] };
-        if bed.is_empty() {
-            return Ok(out);
-        }
-        let reach = 2.0 * bed.max_radius_m() + gap_cutoff_m;
-        let half_period_m = 0.5 * bed.periodic.min_period_m();
-        if !(reach < half_period_m) {
-            return Err(PairsError::ReachTooLong { reach_m: reach, half_period_m });
-        }
-        let z0 = bed.centres_m.iter().map(|c| c.z).fold(f64::INFINITY, f64::min);
-        let z1 = bed.centres_m.iter().map(|c| c.z).fold(f64::NEG_INFINITY, f64::max);
-        let grid = CellGrid::new(bed.periodic, z0, z1, reach);
-        let cells = CellList::build(&grid, &bed.centres_m);
-        for (i, &ci) in bed.centres_m.iter().enumerate() {
-            grid.for_each_neighbour(grid.coords(ci), |c| {
-                for &j in cells.cell(c) {
-                    let j = j as usize;
-                    if j == i || bed.ids[j] < bed.ids[i] {
-                        continue;
-                    }
-                    let d = bed.periodic.separation(bed.centres_m[j], ci);
-                    let gap = d.norm() - bed.radii_m[i] - bed.radii_m[j];
-                    if gap <= gap_cutoff_m {
-                        out.pairs.push(ContactPair { id_a: bed.ids[i], id_b: bed.ids[j], separation_m: d, gap_m: gap });
-                    }
-                }
-            });
-        }
-        out.pairs.sort_unstable_by_key(|p| (p.id_a, p.id_b));
-        Ok(out)
+        let mut pairs = vec![];
+        for_each_pair(bed, gap_cutoff_m, |a, b, separation_m, gap_m| {
+            pairs.push(ContactPair { id_a: bed.ids[a], id_b: bed.ids[b], separation_m, gap_m });
+        })?;
+        pairs.sort_unstable_by_key(|p| (p.id_a, p.id_b));
+        Ok(Self { gap_cutoff_m, pairs })
     }
 
     /// Number of pairs.

@@ -700,6 +700,43 @@ pub struct PeakRow {
     pub final_melt_fraction: f64,
 }
 
+/// The `peak_temperature` batch, built column by column: one row per
+/// particle, too many for [`from_rows`] (a JSON map per row, about 630 bytes
+/// a particle, was the stage's largest allocation). The same values.
+fn peak_batch(rows: &[PeakRow]) -> Result<RecordBatch, crate::pipeline::StoreError> {
+    let f = |g: fn(&PeakRow) -> f64| Column::F64(rows.iter().map(g).collect());
+    build(
+        &PEAK_TEMPERATURE,
+        vec![
+            Column::U32(rows.iter().map(|r| r.particle_id).collect()),
+            f(|r| r.t_max_k),
+            f(|r| r.time_of_max_s),
+            f(|r| r.time_above_melt_onset_s),
+            f(|r| r.final_melt_fraction),
+        ],
+    )
+}
+
+/// The `necks` batch (one row per neck and frame), column by column as
+/// [`peak_batch`], from the artifact rows ([`NeckArtifactRow`]).
+fn neck_batch(necks: &[NeckRow]) -> Result<RecordBatch, crate::pipeline::StoreError> {
+    let rows: Vec<NeckArtifactRow> = necks.iter().map(NeckArtifactRow::from).collect();
+    let u = |g: fn(&NeckArtifactRow) -> u32| Column::U32(rows.iter().map(g).collect());
+    let f = |g: fn(&NeckArtifactRow) -> f64| Column::F64(rows.iter().map(g).collect());
+    build(&NECKS, vec![u(|r| r.frame_index), u(|r| r.particle_i), u(|r| r.particle_j), f(|r| r.neck_radius_m), f(|r| r.theta_rad)])
+}
+
+/// The `particle_positions` batch (one row per particle and frame), column by
+/// column as [`peak_batch`].
+fn position_batch(rows: &[PositionRow]) -> Result<RecordBatch, crate::pipeline::StoreError> {
+    let u = |g: fn(&PositionRow) -> u32| Column::U32(rows.iter().map(g).collect());
+    let f = |g: fn(&PositionRow) -> f64| Column::F64(rows.iter().map(g).collect());
+    build(
+        &PARTICLE_POSITIONS,
+        vec![u(|r| r.frame_index), f(|r| r.time_s), u(|r| r.particle_id), f(|r| r.x_m), f(|r| r.y_m), f(|r| r.z_m), f(|r| r.displacement_m)],
+    )
+}
+
 /// Everything a heat run produces, as rows.
 pub struct HeatResult {
     /// `thermal_frames` rows ([`FrameOutput::Rows`]; empty when streamed).
@@ -1329,13 +1366,12 @@ impl Stage for Heat {
         let stream = r.frames_stream.take().ok_or_else(|| StageError::Physics { stage: Self::NAME.into(), message: "the frames were not streamed".into() })?;
         io.put_stream(stream)?;
         io.output(&ENERGY_LEDGER, from_rows(&ENERGY_LEDGER, &r.ledger)?)?;
-        io.output(&PEAK_TEMPERATURE, from_rows(&PEAK_TEMPERATURE, &r.peaks)?)?;
+        io.output(&PEAK_TEMPERATURE, peak_batch(&r.peaks)?)?;
         if let Some(necks) = &r.necks {
-            let rows: Vec<NeckArtifactRow> = necks.iter().map(NeckArtifactRow::from).collect();
-            io.output(&NECKS, from_rows(&NECKS, &rows)?)?;
+            io.output(&NECKS, neck_batch(necks)?)?;
         }
         if let Some(m) = &r.mechanics {
-            io.output(&PARTICLE_POSITIONS, from_rows(&PARTICLE_POSITIONS, &m.positions)?)?;
+            io.output(&PARTICLE_POSITIONS, position_batch(&m.positions)?)?;
             io.output(&DENSIFICATION, from_rows(&DENSIFICATION, &m.densification)?)?;
         }
 

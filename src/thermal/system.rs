@@ -9,7 +9,7 @@ use super::gas::GasGap;
 use super::losses::SurfaceLosses;
 use super::phase::{EnthalpyModel, PhaseChange};
 use super::property::TempFunction;
-use crate::geometry::{Bed, ContactPairs};
+use crate::geometry::{Bed, for_each_pair};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -211,29 +211,26 @@ const PAIR_CHUNK: usize = 256;
 
 /// Pairs (i, j, d) of bed slots, i < j, whose centre distance d (minimum
 /// image across the periodic sides) is below `cutoff(r_i, r_j)`, sorted by
-/// (i, j): the shared pair list [`ContactPairs`] of the (valid) bed, built
-/// with the largest surface gap any pair can have under the cutoff and
-/// filtered by each pair's own cutoff.
+/// (i, j): the shared pair search [`for_each_pair`] of the (valid) bed, with
+/// the largest surface gap any pair can have under the cutoff, keeping only
+/// the pairs within each pair's own cutoff (not the whole list of
+/// [`ContactPairs`](crate::geometry::ContactPairs), 40 bytes a pair, which
+/// was the largest allocation of the heat stage).
 fn near_pairs(bed: &Bed, cutoff: impl Fn(f64, f64) -> f64) -> Result<Vec<(usize, usize, f64)>, ThermalError> {
     if bed.is_empty() {
         return Ok(Vec::new());
     }
-    let invalid = |message: String| ThermalError::InvalidBed { message };
     let r_max = bed.max_radius_m();
     // A margin of 1e-9 r_max keeps pairs at the cutoff against the rounding of the gap.
     let gap_cutoff = (cutoff(r_max, r_max) - 2.0 * r_max).max(0.0) + 1e-9 * r_max;
-    let pairs = ContactPairs::build(bed, gap_cutoff).map_err(|e| invalid(e.to_string()))?;
-    let slots = bed.id_slots();
     let mut out = Vec::new();
-    for p in &pairs.pairs {
-        let (Some(a), Some(b)) = (slots.slot(p.id_a), slots.slot(p.id_b)) else {
-            return Err(invalid(format!("pair ({}, {}) names a particle the bed lacks", p.id_a, p.id_b)));
-        };
-        let d = p.separation_m.norm();
+    for_each_pair(bed, gap_cutoff, |a, b, separation, _gap| {
+        let d = separation.norm();
         if d < cutoff(bed.radii_m[a], bed.radii_m[b]) {
             out.push((a.min(b), a.max(b), d));
         }
-    }
+    })
+    .map_err(|e| ThermalError::InvalidBed { message: e.to_string() })?;
     out.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
     Ok(out)
 }
