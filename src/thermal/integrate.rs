@@ -261,8 +261,10 @@ pub fn run_resumable(
 
 /// Particles per parallel task: a fixed size (never derived from the thread
 /// count), large enough that a task outweighs rayon's scheduling; every
-/// parallel loop here writes each element from its own inputs only, so the
-/// results do not depend on the split either way.
+/// parallel loop here writes each element from its own inputs only, and its
+/// only reductions are exact in any order (the minimum of the stability
+/// limits, the lowest failing index), so the results do not depend on the
+/// split either way.
 const PARTICLE_CHUNK: usize = 512;
 /// Links per parallel task (as [`PARTICLE_CHUNK`]).
 const LINK_CHUNK: usize = 2048;
