@@ -207,9 +207,13 @@ pub fn heat_cases(quick: bool) -> Vec<Case> {
 }
 
 /// How many times the bed is repeated in the larger of the heat memory cases
-/// (4: 6000 added particles, so the ±0.3 MiB scatter of a child's peak RSS
-/// is ±50 bytes/particle of the slope).
+/// (4: 6000 added particles over which a child's peak RSS, which scatters by
+/// a few hundred kB from run to run, is divided).
 const MEMORY_COPIES: f64 = 4.0;
+
+/// Issue 14's memory target for the per-particle state of `pack` and `heat`,
+/// beside the neighbour structure [bytes/particle].
+const MEMORY_TARGET_BYTES_PER_PARTICLE: f64 = 300.0;
 
 /// Runs one case in this process (the child side of `pbfsim bench`).
 pub fn run_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
@@ -589,6 +593,12 @@ fn tiled_heat_inputs(
     Ok(inputs)
 }
 
+/// The heat inputs of `hs`, tiled `copies` times when the case asks for it.
+fn case_heat_inputs(c: &Case, hs: &HeatScene, store: &Path) -> Result<BTreeMap<&'static str, arrow_array::RecordBatch>, Error> {
+    let copies = c.args.get("copies").copied().unwrap_or(1.0) as usize;
+    tiled_heat_inputs(heat_inputs(hs, store)?, copies)
+}
+
 fn report_f64(r: &crate::pipeline::Report, k: &str) -> f64 {
     r.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
 }
@@ -599,8 +609,7 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
         "default_scene_explicit" | "default_scene_implicit" | "memory_heat" | "memory_heat_tiled" => {
             let implicit = c.args.get("implicit").copied().unwrap_or(0.0) > 0.0;
             let hs = heat_scene(if implicit { HEAT_IMPLICIT_SCENE } else { HEAT_EXPLICIT_SCENE })?;
-            let copies = c.args.get("copies").copied().unwrap_or(1.0) as usize;
-            let inputs = tiled_heat_inputs(heat_inputs(&hs, store)?, copies)?;
+            let inputs = case_heat_inputs(c, &hs, store)?;
             let particles = inputs.get("particles").map_or(0, |b| b.num_rows()) as f64;
             let progress = Progress::hidden();
             // As the runner does: outputs streamed into the store (the frames).
@@ -677,8 +686,7 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
         }
         "memory_baseline_inputs" | "memory_baseline_inputs_tiled" => {
             let hs = heat_scene(DEFAULT_SCENE)?;
-            let copies = c.args.get("copies").copied().unwrap_or(1.0) as usize;
-            let inputs = tiled_heat_inputs(heat_inputs(&hs, store)?, copies)?;
+            let inputs = case_heat_inputs(c, &hs, store)?;
             let particles = inputs.get("particles").map_or(0, |b| b.num_rows()) as f64;
             let mut m = time(c.clone(), "particles", || (particles, BTreeMap::new()));
             m.extra.insert("particles".into(), particles);
@@ -1512,7 +1520,7 @@ fn heat_summary(rows: &[Measurement]) -> String {
     if let (Some(m), Some(b)) = (by("memory_pack", 1), empty) {
         let n = x(Some(m), "particles");
         md.push_str(&format!(
-            "- Memory, pack ({n:.0} particles, fixed steps): peak RSS {:.1} MiB − empty child {:.1} MiB = {:.0} bytes/particle in all; the integrator's own account: per-particle state {:.0} bytes/particle (target ≤ 300), neighbour structure {:.0} and contact history {:.0} bytes/particle ({:.2} listed pairs per particle).\n",
+            "- Memory, pack ({n:.0} particles, fixed steps): peak RSS {:.1} MiB − empty child {:.1} MiB = {:.0} bytes/particle in all; the integrator's own account: per-particle state {:.0} bytes/particle (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE}), neighbour structure {:.0} and contact history {:.0} bytes/particle ({:.2} listed pairs per particle).\n",
             m.peak_rss_bytes as f64 / 1048576.0,
             b / 1048576.0,
             (m.peak_rss_bytes as f64 - b) / n,
@@ -1525,7 +1533,7 @@ fn heat_summary(rows: &[Measurement]) -> String {
     if let (Some(m), Some(b)) = (by("memory_heat", 1), base) {
         let n = x(Some(m), "particles");
         md.push_str(&format!(
-            "- Memory, heat (`stages/bench/heat_explicit.toml`, {n:.0} particles, {:.0} steps): peak RSS {:.1} MiB − child holding the same inputs {:.1} MiB = {:.0} bytes/particle, of which the network's links and adjacency {:.0} bytes/particle, the laser source's absorbed fractions (one per absorption_map row) {:.0} bytes/particle and the Parquet writer's one buffered row group of the streamed thermal frames (at most {} rows, {:.1} MiB encoded, whatever the frame count; about twice that while a row group is compressed) {:.0} bytes/particle; the rest, {:.0} bytes/particle, is the per-particle state and allocator slack (target ≤ 300 + neighbour structure).\n",
+            "- Memory, heat (`stages/bench/heat_explicit.toml`, {n:.0} particles, {:.0} steps): peak RSS {:.1} MiB − child holding the same inputs {:.1} MiB = {:.0} bytes/particle, of which the network's links and adjacency {:.0} bytes/particle, the laser source's absorbed fractions (one per absorption_map row) {:.0} bytes/particle and the Parquet writer's one buffered row group of the streamed thermal frames (at most {} rows, {:.1} MiB encoded, whatever the frame count; about twice that while a row group is compressed) {:.0} bytes/particle; the rest, {:.0} bytes/particle, is the per-particle state and allocator slack (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE} + neighbour structure).\n",
             x(Some(m), "steps"),
             m.peak_rss_bytes as f64 / 1048576.0,
             b / 1048576.0,
@@ -1548,13 +1556,13 @@ fn heat_summary(rows: &[Measurement]) -> String {
         let slope = ((h2 - b2) - (h1 - b1)) / (n2 - n1);
         let neighbours = x(Some(m2), "neighbour_structure_bytes_per_particle");
         md.push_str(&format!(
-            "- Memory, heat per particle: the same bed repeated {MEMORY_COPIES} times side by side ({n2:.0} particles, heated on the original part only) takes {:.1} MiB − {:.1} MiB for its inputs; the slope between the two sizes, ((heat − inputs) at {n2:.0} − the same at {n1:.0}) / {:.0} particles, is **{slope:.0} bytes per added particle**, free of the fixed buffers above. Of it the neighbour structure (links, two-sided adjacency and the step loop's three per-link values, {:.2} links per particle) is {neighbours:.0} bytes/particle, so the per-particle state is {:.0} bytes/particle (target ≤ 300 + neighbour structure: {}).\n",
+            "- Memory, heat per particle: the same bed repeated {MEMORY_COPIES} times side by side ({n2:.0} particles, heated on the original part only) takes {:.1} MiB − {:.1} MiB for its inputs; the slope between the two sizes, ((heat − inputs) at {n2:.0} − the same at {n1:.0}) / {:.0} particles, is **{slope:.0} bytes per added particle**, free of the fixed buffers above. Of it the neighbour structure (links, two-sided adjacency and the step loop's three per-link values, {:.2} links per particle) is {neighbours:.0} bytes/particle, so the per-particle state is {:.0} bytes/particle (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE} + neighbour structure: {}).\n",
             h2 / 1048576.0,
             b2 / 1048576.0,
             n2 - n1,
             x(Some(m2), "links") / n2,
             slope - neighbours,
-            if slope - neighbours <= 300.0 { "met" } else { "missed" }
+            if slope - neighbours <= MEMORY_TARGET_BYTES_PER_PARTICLE { "met" } else { "missed" }
         ));
     }
     md

@@ -109,6 +109,18 @@ pub enum Column {
     Str(Vec<String>),
 }
 
+impl Column {
+    /// A `Float64` column of one field of each row.
+    pub fn of_f64<T>(rows: &[T], field: impl Fn(&T) -> f64) -> Self {
+        Column::F64(rows.iter().map(field).collect())
+    }
+
+    /// A `UInt32` column of one field of each row.
+    pub fn of_u32<T>(rows: &[T], field: impl Fn(&T) -> u32) -> Self {
+        Column::U32(rows.iter().map(field).collect())
+    }
+}
+
 fn column<'a>(batch: &'a RecordBatch, slot: &str, name: &str) -> Result<&'a arrow_array::ArrayRef, crate::pipeline::StoreError> {
     batch.column_by_name(name).ok_or_else(|| crate::pipeline::StoreError::Schema {
         slot: slot.to_string(),

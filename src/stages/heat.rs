@@ -704,37 +704,46 @@ pub struct PeakRow {
 /// particle, too many for [`from_rows`] (a JSON map per row, about 630 bytes
 /// a particle, was the stage's largest allocation). The same values.
 fn peak_batch(rows: &[PeakRow]) -> Result<RecordBatch, crate::pipeline::StoreError> {
-    let f = |g: fn(&PeakRow) -> f64| Column::F64(rows.iter().map(g).collect());
-    build(
-        &PEAK_TEMPERATURE,
-        vec![
-            Column::U32(rows.iter().map(|r| r.particle_id).collect()),
-            f(|r| r.t_max_k),
-            f(|r| r.time_of_max_s),
-            f(|r| r.time_above_melt_onset_s),
-            f(|r| r.final_melt_fraction),
-        ],
-    )
+    use Column as C;
+    let cols = vec![
+        C::of_u32(rows, |r| r.particle_id),
+        C::of_f64(rows, |r| r.t_max_k),
+        C::of_f64(rows, |r| r.time_of_max_s),
+        C::of_f64(rows, |r| r.time_above_melt_onset_s),
+        C::of_f64(rows, |r| r.final_melt_fraction),
+    ];
+    build(&PEAK_TEMPERATURE, cols)
 }
 
 /// The `necks` batch (one row per neck and frame), column by column as
 /// [`peak_batch`], from the artifact rows ([`NeckArtifactRow`]).
 fn neck_batch(necks: &[NeckRow]) -> Result<RecordBatch, crate::pipeline::StoreError> {
+    use Column as C;
     let rows: Vec<NeckArtifactRow> = necks.iter().map(NeckArtifactRow::from).collect();
-    let u = |g: fn(&NeckArtifactRow) -> u32| Column::U32(rows.iter().map(g).collect());
-    let f = |g: fn(&NeckArtifactRow) -> f64| Column::F64(rows.iter().map(g).collect());
-    build(&NECKS, vec![u(|r| r.frame_index), u(|r| r.particle_i), u(|r| r.particle_j), f(|r| r.neck_radius_m), f(|r| r.theta_rad)])
+    let cols = vec![
+        C::of_u32(&rows, |r| r.frame_index),
+        C::of_u32(&rows, |r| r.particle_i),
+        C::of_u32(&rows, |r| r.particle_j),
+        C::of_f64(&rows, |r| r.neck_radius_m),
+        C::of_f64(&rows, |r| r.theta_rad),
+    ];
+    build(&NECKS, cols)
 }
 
 /// The `particle_positions` batch (one row per particle and frame), column by
 /// column as [`peak_batch`].
 fn position_batch(rows: &[PositionRow]) -> Result<RecordBatch, crate::pipeline::StoreError> {
-    let u = |g: fn(&PositionRow) -> u32| Column::U32(rows.iter().map(g).collect());
-    let f = |g: fn(&PositionRow) -> f64| Column::F64(rows.iter().map(g).collect());
-    build(
-        &PARTICLE_POSITIONS,
-        vec![u(|r| r.frame_index), f(|r| r.time_s), u(|r| r.particle_id), f(|r| r.x_m), f(|r| r.y_m), f(|r| r.z_m), f(|r| r.displacement_m)],
-    )
+    use Column as C;
+    let cols = vec![
+        C::of_u32(rows, |r| r.frame_index),
+        C::of_f64(rows, |r| r.time_s),
+        C::of_u32(rows, |r| r.particle_id),
+        C::of_f64(rows, |r| r.x_m),
+        C::of_f64(rows, |r| r.y_m),
+        C::of_f64(rows, |r| r.z_m),
+        C::of_f64(rows, |r| r.displacement_m),
+    ];
+    build(&PARTICLE_POSITIONS, cols)
 }
 
 /// Everything a heat run produces, as rows.

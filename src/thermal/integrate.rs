@@ -269,8 +269,9 @@ const PARTICLE_CHUNK: usize = 512;
 /// Links per parallel task (as [`PARTICLE_CHUNK`]).
 const LINK_CHUNK: usize = 2048;
 
-/// What the closing pass of a step needs: the model, the conductivity law
-/// and the per-particle arrays it writes.
+/// What the closing pass of a step reads: the enthalpy model, the
+/// conductivity law, the masses and the step's times (the arrays it writes
+/// are [`Particles`]).
 struct StepEnd<'s> {
     model: &'s EnthalpyModel,
     conductivity_fn: &'s super::property::TempFunction,
@@ -306,7 +307,7 @@ impl StepEnd<'_> {
             .zip(peaks.par_iter_mut())
             .enumerate()
             .with_min_len(PARTICLE_CHUNK)
-            .map(|(i, (((hi, s), k), pk))| {
+            .filter_map(|(i, (((hi, s), k), pk))| {
                 advance(i, hi);
                 *s = model.state_from_enthalpy(*hi / mass[i], *s);
                 *k = kf.value(s.temperature_k);
@@ -320,10 +321,7 @@ impl StepEnd<'_> {
                 }
                 (!(tk.is_finite() && tk > 0.0)).then_some(i)
             })
-            .reduce(|| None, |a, b| match (a, b) {
-                (Some(x), Some(y)) => Some(x.min(y)),
-                (x, y) => x.or(y),
-            })
+            .min()
     }
 }
 
