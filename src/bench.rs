@@ -52,12 +52,23 @@ pub fn peak_rss_bytes() -> u64 {
 }
 
 /// Times `f`, which returns the work it did, and adds the extras it reports.
+/// Where the heap is counted ([`crate::heap`], in a benchmark child), also
+/// `work_peak_heap_bytes`: the highest live heap while `f` ran, less the heap
+/// live when it began (the inputs it was handed), exact to the byte.
 pub fn time<F: FnOnce() -> (f64, BTreeMap<String, f64>)>(case: Case, work_unit: &str, f: F) -> Measurement {
+    crate::heap::reset_peak();
+    let heap_before = crate::heap::live_bytes();
     let start = std::time::Instant::now();
-    let (work, extra) = f();
+    let (work, mut extra) = f();
     let seconds = start.elapsed().as_secs_f64();
+    if crate::heap::enabled() {
+        extra.insert(WORK_PEAK_HEAP.into(), crate::heap::peak_bytes().saturating_sub(heap_before) as f64);
+    }
     Measurement { case, work, work_unit: work_unit.into(), seconds, peak_rss_bytes: peak_rss_bytes(), extra }
 }
+
+/// The extra of [`time`]: peak heap of the work over the heap live before it [bytes].
+const WORK_PEAK_HEAP: &str = "work_peak_heap_bytes";
 
 /// CSV of a suite's measurements with each rate's ratio to `baseline`'s.
 pub fn csv(rows: &[Measurement], baseline: &Measurement) -> String {
@@ -663,11 +674,14 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
                 m.extra.insert("step_loop_contact_updates_per_s".into(), if dt > 0.0 { (m.work - short_work) / dt } else { f64::NAN });
             }
             // The network's own arrays: links and the two-sided adjacency, and
-            // the step loop's per-link conductance, contact radius and gas
-            // conductance (three f64 per link).
+            // the step loop's packed link ends and per-link conductance,
+            // contact radius and gas conductance (three f64 per link).
             let links = report_f64(&r, "links");
-            let neighbour_bytes =
-                links * (std::mem::size_of::<crate::thermal::system::Link>() + 2 * std::mem::size_of::<(u32, u32)>() + 3 * std::mem::size_of::<f64>()) as f64;
+            let per_link = std::mem::size_of::<crate::thermal::system::Link>()
+                + 2 * std::mem::size_of::<(u32, u32)>()
+                + std::mem::size_of::<[u32; 2]>()
+                + 3 * std::mem::size_of::<f64>();
+            let neighbour_bytes = links * per_link as f64;
             m.extra.insert("neighbour_structure_bytes_per_particle".into(), neighbour_bytes / particles);
             // The Parquet writer of the streamed frames buffers one row group
             // of the slot's size (encoded PLAIN: 4 + 8 + 4 + 8 + 8 + 8 bytes a
@@ -1329,6 +1343,8 @@ const HEAT_OPTIMISATIONS: &str = "
 7. **Fewer divisions in the inversion; the network built in parallel** (`thermal::phase::ramp`, `ThermalSystem::build`, `losses::exposed_areas_m2`). The melting and crystallisation curves divided (T − a)/(b − a) and clamped it at every residual; outside (a, b) the clamped value is exactly 0 or 1 and is now returned without the division (unit test: same bits at and one ulp beside both ends, at ±∞ and NaN). Most of a bed is away from both ranges at every step. The gas-gap quadrature of every link and floor link and the exposed-area rays (each a function of the bed alone) now run in parallel, collected in their serial order. Predicted: a few per cent of the step loop, and the fixed cost of the stage (0.33 s at 2 threads, about a third of it) nearly halved at 2 threads. Measured (same procedure): the 0.25 s-dwell run, mostly that fixed cost, 0.328 → 0.226 s at 2 threads; the whole stage 0.665 → 0.596 s.
 8. **Packed link ends** (`thermal::integrate::Runner::link_ends`). The link pass read each whole 32-byte `Link` for its two indices; it now reads them from a `Vec<[u32; 2]>`, 8 bytes a link (+38 bytes/particle at 4.8 links per particle). Predicted: the pass streams a quarter of the bytes for the indices; the gain is the share of memory traffic in the pass. Measured (same procedure, 6 runs): step loop 2.77e7 → 3.32e7 at 1 thread, 3.84e7 → 4.63e7 at 2. These two binaries carried temporary timers around the passes (the binaries of items 6 and 7 did not). Without the timers the same code runs the loop about 18 % slower, a code-generation effect (inlining or code placement) that was reproduced twice and not understood, and is not exploited: the committed code has no timers. Items 6–8 together, clean binaries (87f2227 against the final one, 8 interleaved runs): step loop 2.22e7 → 2.77e7 at 1 thread, 3.23e7 → 3.86e7 at 2; whole stage 1.08 → 0.91 s and 0.80 → 0.60 s. Artifacts unchanged: the default, explicit and implicit bench scenes hash-identical at 1 and 2 threads against 87f2227, and the stage fingerprints pass.
 9. **Memory: no whole pair list for the network; per-particle tables built by columns** (`geometry::for_each_pair`, `thermal::system::near_pairs`, `stages::heat::peak_batch`). A heaptrack of the `memory_heat_tiled` child (8000 particles) put the heap's peak in the network's build: the shared `ContactPairs` list of every pair within the largest gas cutoff (40 bytes a pair, grown by doubling, 5.2 MiB) and its filtered copy (1.6 MiB). The network now takes the pairs from the same cell search (`for_each_pair`, which `ContactPairs::build` also uses) and keeps only (slot, slot, distance) of those within each pair's own cutoff. Behind it the next peak was the end of the stage: `peak_temperature` (and, with mechanics, `particle_positions` and `necks`) went through `table::from_rows`, a JSON map per row, 630 bytes per particle; they are now built column by column. Predicted: the heap's peak from the build's 6.8 MiB to the run's arrays. Measured (heaptrack peak heap, old and new binaries on one store): 9.15 → 7.46 MiB at 8000 particles, 3.09 → 3.09 MiB at 2000 (there the peak is elsewhere), so the heap's slope 1010 → 728 bytes per added particle. Artifacts unchanged (the three scenes hash-identical at 1 and 2 threads).
+10. **Memory: the heap counted, and four per-particle arrays fewer** (`pbfsim::heap`, `thermal::integrate::Runner::run`). A child's peak RSS scattered by a few hundred kB, so two runs of the tiled slope gave 222 and 465 bytes/particle of state, and heaptrack's whole-process peak mixed the stage with the inputs it was handed. The binary's allocator is now a counting wrapper of the system allocator (on in benchmark children only), and each case reports the peak live heap of its work over the heap live when the work began: exact, and the same to the byte from run to run at 1 thread. Probes of the live heap through the stage (a temporary build) put the 8000-particle run's peak during the step loop, per added particle: bed 36 bytes, network 270 (links 153, two-sided adjacency 77, per-particle floor, exposed-area, mass and adjacency-start arrays 40), initial states 16, the runner's per-link arrays 153 (incl. the packed link ends, 38), its per-particle arrays 104, and about 45 bytes of the frame being encoded. Four per-particle arrays were redundant: the 32-byte loss rates per particle (recomputed, with the same function of the same area and temperature, in the serial ledger pass, for exposed particles only: the others contribute ±0, which leaves the ledger's sums bit for bit unchanged), the runner's copy of the initial states (`run_resumable` takes them by value, 16 bytes), the implicit scheme's scratch in explicit runs (8 bytes) and the stage's copy of the particle ids (4 bytes); the implicit scheme keeps one floor-and-loss conductance per particle instead of the rates. Predicted: −60 bytes/particle. Measured (`work_peak_heap_bytes` of the `memory_heat` and `memory_heat_tiled` children, the same counter built into the old code): heap slope 693 → 635 bytes per added particle (−58). The packed link ends, 8 bytes a link, now count in the neighbour structure, which they are (they were part of the state before). Artifacts unchanged (the default, explicit and implicit scenes hash-identical at 1 and 2 threads).
+
 Tried and not kept: packed temperatures for the neighbour gathers (no measurable change); each link's H computed at both of its ends in the particle pass instead of a separate link pass (one pass and one join fewer per step, but the loop ran 40 % slower at 1 thread); smaller parallel tasks (128 particles, 512 links; no change).
 ";
 
@@ -1520,10 +1536,11 @@ fn heat_summary(rows: &[Measurement]) -> String {
     if let (Some(m), Some(b)) = (by("memory_pack", 1), empty) {
         let n = x(Some(m), "particles");
         md.push_str(&format!(
-            "- Memory, pack ({n:.0} particles, fixed steps): peak RSS {:.1} MiB − empty child {:.1} MiB = {:.0} bytes/particle in all; the integrator's own account: per-particle state {:.0} bytes/particle (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE}), neighbour structure {:.0} and contact history {:.0} bytes/particle ({:.2} listed pairs per particle).\n",
+            "- Memory, pack ({n:.0} particles, fixed steps): peak RSS {:.1} MiB − empty child {:.1} MiB = {:.0} bytes/particle in all, and by the counted heap (`pbfsim::heap`) the run's peak {:.0} bytes/particle in all; the integrator's own account: per-particle state {:.0} bytes/particle (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE}), neighbour structure {:.0} and contact history {:.0} bytes/particle ({:.2} listed pairs per particle).\n",
             m.peak_rss_bytes as f64 / 1048576.0,
             b / 1048576.0,
             (m.peak_rss_bytes as f64 - b) / n,
+            x(Some(m), WORK_PEAK_HEAP) / n,
             x(Some(m), "state_bytes_per_particle"),
             x(Some(m), "neighbour_bytes_per_particle"),
             x(Some(m), "contact_history_bytes_per_particle"),
@@ -1533,7 +1550,7 @@ fn heat_summary(rows: &[Measurement]) -> String {
     if let (Some(m), Some(b)) = (by("memory_heat", 1), base) {
         let n = x(Some(m), "particles");
         md.push_str(&format!(
-            "- Memory, heat (`stages/bench/heat_explicit.toml`, {n:.0} particles, {:.0} steps): peak RSS {:.1} MiB − child holding the same inputs {:.1} MiB = {:.0} bytes/particle, of which the network's links and adjacency {:.0} bytes/particle, the laser source's absorbed fractions (one per absorption_map row) {:.0} bytes/particle and the Parquet writer's one buffered row group of the streamed thermal frames (at most {} rows, {:.1} MiB encoded, whatever the frame count; about twice that while a row group is compressed) {:.0} bytes/particle; the rest, {:.0} bytes/particle, is the per-particle state and allocator slack (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE} + neighbour structure).\n",
+            "- Memory, heat (`stages/bench/heat_explicit.toml`, {n:.0} particles, {:.0} steps): peak RSS {:.1} MiB − child holding the same inputs {:.1} MiB = {:.0} bytes/particle, of which the network's neighbour structure (links, adjacency and the step loop's per-link arrays) {:.0} bytes/particle, the laser source's absorbed fractions (one per absorption_map row) {:.0} bytes/particle and the Parquet writer's one buffered row group of the streamed thermal frames (at most {} rows, {:.1} MiB encoded, whatever the frame count; about twice that while a row group is compressed) {:.0} bytes/particle; the rest, {:.0} bytes/particle, is the per-particle state and allocator slack (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE} + neighbour structure).\n",
             x(Some(m), "steps"),
             m.peak_rss_bytes as f64 / 1048576.0,
             b / 1048576.0,
@@ -1556,13 +1573,26 @@ fn heat_summary(rows: &[Measurement]) -> String {
         let slope = ((h2 - b2) - (h1 - b1)) / (n2 - n1);
         let neighbours = x(Some(m2), "neighbour_structure_bytes_per_particle");
         md.push_str(&format!(
-            "- Memory, heat per particle: the same bed repeated {MEMORY_COPIES} times side by side ({n2:.0} particles, heated on the original part only) takes {:.1} MiB − {:.1} MiB for its inputs; the slope between the two sizes, ((heat − inputs) at {n2:.0} − the same at {n1:.0}) / {:.0} particles, is **{slope:.0} bytes per added particle**, free of the fixed buffers above. Of it the neighbour structure (links, two-sided adjacency and the step loop's three per-link values, {:.2} links per particle) is {neighbours:.0} bytes/particle, so the per-particle state is {:.0} bytes/particle (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE} + neighbour structure: {}).\n",
+            "- Memory, heat per particle by the RSS: the same bed repeated {MEMORY_COPIES} times side by side ({n2:.0} particles, heated on the original part only) takes {:.1} MiB − {:.1} MiB for its inputs; the slope between the two sizes, ((heat − inputs) at {n2:.0} − the same at {n1:.0}) / {:.0} particles, is {slope:.0} bytes per added particle, free of the fixed buffers above. Less the neighbour structure (links, two-sided adjacency, the step loop's packed link ends and its three per-link values, {:.2} links per particle, {neighbours:.0} bytes/particle) that is {:.0} bytes/particle of state. A child's peak RSS scatters by a few hundred kB from run to run (pages, allocator arenas), so this is the cross-check of the counted heap below, not the verdict.\n",
             h2 / 1048576.0,
             b2 / 1048576.0,
             n2 - n1,
             x(Some(m2), "links") / n2,
             slope - neighbours,
-            if slope - neighbours <= MEMORY_TARGET_BYTES_PER_PARTICLE { "met" } else { "missed" }
+        ));
+    }
+    // The same slope by the counted heap (crate::heap): exact, and free of
+    // the inputs, which were live before the work began.
+    let heap = |label: &str| by(label, 1).map(|m| (x(Some(m), WORK_PEAK_HEAP), x(Some(m), "particles"), m));
+    if let (Some((w1, n1, _)), Some((w2, n2, m2))) = (heap("memory_heat"), heap("memory_heat_tiled")) {
+        let slope = (w2 - w1) / (n2 - n1);
+        let neighbours = x(Some(m2), "neighbour_structure_bytes_per_particle");
+        let state = slope - neighbours;
+        md.push_str(&format!(
+            "- Memory, heat per particle by the counted heap (every allocation of the child counted by a wrapper of the system allocator, `pbfsim::heap`): the stage's peak heap over its inputs is {:.2} MiB at {n1:.0} particles and {:.2} MiB at {n2:.0}, a slope of {slope:.0} bytes per added particle; less the neighbour structure ({neighbours:.0} bytes/particle) the **per-particle state is {state:.0} bytes/particle** (target ≤ {MEMORY_TARGET_BYTES_PER_PARTICLE} + neighbour structure: {}).\n",
+            w1 / 1048576.0,
+            w2 / 1048576.0,
+            if state <= MEMORY_TARGET_BYTES_PER_PARTICLE { "met" } else { "missed" }
         ));
     }
     md

@@ -5,6 +5,7 @@ pub mod analysis;
 pub mod bench;
 pub mod dem;
 pub mod geometry;
+pub mod heap;
 pub mod optics;
 pub mod pipeline;
 pub mod raytrace;

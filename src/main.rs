@@ -482,7 +482,17 @@ fn optics_cmd(cmd: OpticsCmd) -> Result<(), Error> {
     Ok(())
 }
 
+/// The system allocator, counting live heap bytes for the memory
+/// benchmarks ([`pbfsim::heap`]); off unless this process is a benchmark child.
+#[global_allocator]
+static ALLOCATOR: pbfsim::heap::Counting = pbfsim::heap::Counting;
+
 fn main() -> ExitCode {
+    // A benchmark child (`bench --case`) counts its heap from here on, before
+    // anything it will free later is allocated.
+    if std::env::args_os().any(|a| a == "--case") {
+        pbfsim::heap::enable();
+    }
     let cli = Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| "warn".into());
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();

@@ -1186,7 +1186,7 @@ pub fn simulate_or_stop(
         return Err(thermal::ThermalError::InvalidBed { message: format!("particle {} has initial temperature {} K", sys.bed.ids[i], s.temperature_k) }.into());
     }
     let rp = cfg.run_params(src.end_time_s() + cfg.dwell_time_s);
-    let ids: Vec<u32> = sys.bed.ids.clone();
+    let ids: &[u32] = &sys.bed.ids;
     let new_sintering = || cfg.sintering.as_ref().map(|c| Sintering::new(c, cfg.mechanics.as_ref(), &sys)).transpose();
     let mut sintering = new_sintering()?;
     let mut emitted = Emitted::new(&frames, checkpoints.is_some()).map_err(Halt::Output)?;
@@ -1240,9 +1240,9 @@ pub fn simulate_or_stop(
     let mut hook = sintering.as_ref().map(SharedHook);
     let mut saver = checkpoints.map(|handle| Saver { handle, emitted: &emitted, sintering: sintering.as_ref(), saved_step: None });
     let resume = thermal::Resume { from, checkpoints: saver.as_mut().map(|s| s as &mut dyn thermal::RunCheckpoints) };
-    let run = thermal::run_resumable(&sys, src, &initial, &rp, hook.as_mut().map(|h| h as &mut dyn thermal::StepHook), resume, &mut |f| {
+    let run = thermal::run_resumable(&sys, src, initial, &rp, hook.as_mut().map(|h| h as &mut dyn thermal::StepHook), resume, &mut |f| {
         let mut e = lock(&emitted);
-        match frame_batch(f.index, f.time_s, &ids, f.states, f.enthalpy_j) {
+        match frame_batch(f.index, f.time_s, ids, f.states, f.enthalpy_j) {
             Ok(b) => e.push(b),
             Err(err) => e.failed = e.failed.take().or(Some(err)),
         }
@@ -1268,7 +1268,7 @@ pub fn simulate_or_stop(
         .peaks
         .iter()
         .zip(&summary.final_states)
-        .zip(&ids)
+        .zip(ids)
         .map(|((pk, s), &id)| PeakRow {
             particle_id: id,
             t_max_k: pk.max_temperature_k,

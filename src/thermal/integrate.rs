@@ -232,16 +232,19 @@ pub fn run_with_hook(
     hook: Option<&mut dyn StepHook>,
     on_frame: &mut (dyn FnMut(&Frame<'_>) + Send),
 ) -> Result<RunSummary, ThermalError> {
-    run_resumable(sys, src, initial, p, hook, Resume::default(), on_frame)
+    run_resumable(sys, src, initial.to_vec(), p, hook, Resume::default(), on_frame)
 }
 
 /// [`run_with_hook`] continuing from a saved state and saving states after
 /// frames ([`Resume`]). Whatever the saves and wherever it resumed, the result
-/// is bit-identical to an uninterrupted run's.
+/// is bit-identical to an uninterrupted run's. The initial states are taken
+/// by value: the run advances them in place (and returns them as
+/// [`RunSummary::final_states`]) instead of holding a copy beside the
+/// caller's.
 pub fn run_resumable(
     sys: &ThermalSystem,
     src: &LaserSource,
-    initial: &[PhaseState],
+    initial: Vec<PhaseState>,
     p: &RunParams,
     hook: Option<&mut dyn StepHook>,
     resume: Resume<'_>,
@@ -332,7 +335,6 @@ struct Coefficients {
     floor_w_per_k: Vec<f64>,
     /// Σ of every conductance at a particle, losses linearised [W/K].
     total_w_per_k: Vec<f64>,
-    losses: Vec<super::losses::LossRates>,
     /// Net heat rate F_i at T^n [W].
     flux_w: Vec<f64>,
 }
@@ -430,7 +432,6 @@ impl<'a, C: Conductance> Runner<'a, C> {
                 link_w_per_k: vec![0.0; sys.links.len()],
                 floor_w_per_k: vec![0.0; n],
                 total_w_per_k: vec![0.0; n],
-                losses: vec![Default::default(); n],
                 flux_w: vec![0.0; n],
             },
             implicit,
@@ -471,10 +472,10 @@ impl<'a, C: Conductance> Runner<'a, C> {
         let links = &self.k.link_w_per_k;
         let bottom = self.bottom_k;
         let mass = &sys.mass_kg;
-        let out = self.k.floor_w_per_k.par_iter_mut().zip(self.k.total_w_per_k.par_iter_mut()).zip(self.k.losses.par_iter_mut()).zip(self.k.flux_w.par_iter_mut());
+        let out = self.k.floor_w_per_k.par_iter_mut().zip(self.k.total_w_per_k.par_iter_mut()).zip(self.k.flux_w.par_iter_mut());
         out.enumerate()
             .with_min_len(PARTICLE_CHUNK)
-            .map(|(i, (((floor, total), loss), flux))| {
+            .map(|(i, ((floor, total), flux))| {
                 let t_i = st[i].temperature_k;
                 *floor = match k_floor {
                     Some(kb) if sys.floor_contact_radius_m[i] > 0.0 => {
@@ -483,7 +484,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
                     }
                     _ => 0.0,
                 } + sys.floor_gas_conductance_w_per_k[i];
-                *loss = losses.rates(sys.exposed_area_m2[i], t_i);
+                let loss = losses.rates(sys.exposed_area_m2[i], t_i);
                 let mut g_sum = *floor + loss.convection_w_per_k + loss.radiation_w_per_k;
                 let mut f = bottom.map_or(0.0, |tb| *floor * (tb - t_i)) - loss.convection_w - loss.radiation_w;
                 for &(l, j) in &sys.adjacency[sys.adjacency_start[i]..sys.adjacency_start[i + 1]] {
@@ -500,7 +501,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
 
     fn run(
         mut self,
-        initial: &[PhaseState],
+        initial: Vec<PhaseState>,
         mut hook: Option<&mut dyn StepHook>,
         resume: Resume<'_>,
         on_frame: &mut (dyn FnMut(&Frame<'_>) + Send),
@@ -513,7 +514,7 @@ impl<'a, C: Conductance> Runner<'a, C> {
             return Err(ThermalError::InvalidBed { message: format!("{} initial states for {n} particles", initial.len()) });
         }
         let mass = &sys.mass_kg;
-        let mut st = initial.to_vec();
+        let mut st = initial;
         let model = self.model.clone();
         let mut h: Vec<f64> = (0..n).map(|i| mass[i] * model.specific_enthalpy_j_per_kg(st[i])).collect();
         let kf = &sys.material.conductivity_w_per_m_k;
@@ -580,7 +581,10 @@ impl<'a, C: Conductance> Runner<'a, C> {
         let mut start = if hook.is_some() { st.clone() } else { Vec::new() };
         let next_output = |k: u32| (k as f64 * p.output_interval_s).min(p.end_time_s);
         let mut q = vec![0.0; n];
-        let mut dtemp = vec![0.0; n];
+        // The implicit scheme's scratch: the solved temperature change and
+        // each particle's floor and loss conductance.
+        let implicit_len = if p.scheme == Scheme::Explicit { 0 } else { n };
+        let (mut dtemp, mut sink_w_per_k) = (vec![0.0; implicit_len], vec![0.0; implicit_len]);
         let theta = p.scheme.theta();
         while t < p.end_time_s {
             let limit = self.coefficients(&st);
@@ -615,14 +619,23 @@ impl<'a, C: Conductance> Runner<'a, C> {
             let t_start = t;
             t = if hit { out_t } else { t + dt };
             let end = StepEnd { model: &model, conductivity_fn: kf, mass_kg: mass, melt_onset_k: melt_onset, time_s: t, dt_s: dt };
-            let Coefficients { conductivity, link_w_per_k, floor_w_per_k, total_w_per_k, losses, flux_w } = &mut self.k;
-            let (link_w_per_k, floor_w_per_k, total_w_per_k, losses, flux_w, q) = (&*link_w_per_k, &*floor_w_per_k, &*total_w_per_k, &*losses, &*flux_w, &q);
+            let Coefficients { conductivity, link_w_per_k, floor_w_per_k, total_w_per_k, flux_w } = &mut self.k;
+            let (link_w_per_k, floor_w_per_k, total_w_per_k, flux_w, q) = (&*link_w_per_k, &*floor_w_per_k, &*total_w_per_k, &*flux_w, &q);
+            // The loss rates at T^n, as the coefficients computed them (the
+            // same function of the same area and temperature), recomputed
+            // here instead of kept per particle. A particle without exposed
+            // area has rates of ±0, whose terms leave the ledger's sums (which
+            // start at +0) bit for bit unchanged, so it is skipped.
+            let (losses, area) = (&sys.params.losses, &sys.exposed_area_m2);
             let blown = if p.scheme == Scheme::Explicit {
                 for i in 0..n {
                     let t_i = st[i].temperature_k;
                     ledger.bottom_flux_j += bottom.map_or(0.0, |tb| dt * floor_w_per_k[i] * (tb - t_i));
-                    ledger.convection_loss_j += dt * losses[i].convection_w;
-                    ledger.radiation_loss_j += dt * losses[i].radiation_w;
+                    if area[i] > 0.0 {
+                        let r = losses.rates(area[i], t_i);
+                        ledger.convection_loss_j += dt * r.convection_w;
+                        ledger.radiation_loss_j += dt * r.radiation_w;
+                    }
                 }
                 end.pass(Particles { enthalpy_j: &mut h, states: &mut st, peaks: &mut peaks, conductivity }, |i, hi| *hi += dt * flux_w[i] + q[i])
             } else {
@@ -637,16 +650,24 @@ impl<'a, C: Conductance> Runner<'a, C> {
                 }
                 imp.solve(&mut dtemp)?;
                 summary.factorisations += 1;
-                let dtemp = &dtemp;
                 for i in 0..n {
                     let t_i = st[i].temperature_k;
                     let d = theta * dtemp[i];
                     ledger.bottom_flux_j += bottom.map_or(0.0, |tb| dt * floor_w_per_k[i] * (tb - t_i - d));
-                    ledger.convection_loss_j += dt * (losses[i].convection_w + losses[i].convection_w_per_k * d);
-                    ledger.radiation_loss_j += dt * (losses[i].radiation_w + losses[i].radiation_w_per_k * d);
+                    // Floor plus linearised losses, the diagonal of the
+                    // correction below (the floor alone when the losses are
+                    // ±0: adding +0 to a conductance ≥ +0 keeps its bits).
+                    sink_w_per_k[i] = floor_w_per_k[i];
+                    if area[i] > 0.0 {
+                        let r = losses.rates(area[i], t_i);
+                        ledger.convection_loss_j += dt * (r.convection_w + r.convection_w_per_k * d);
+                        ledger.radiation_loss_j += dt * (r.radiation_w + r.radiation_w_per_k * d);
+                        sink_w_per_k[i] = floor_w_per_k[i] + r.convection_w_per_k + r.radiation_w_per_k;
+                    }
                 }
+                let (dtemp, sink_w_per_k) = (&dtemp, &sink_w_per_k);
                 end.pass(Particles { enthalpy_j: &mut h, states: &mut st, peaks: &mut peaks, conductivity }, |i, hi| {
-                    let mut kd = (floor_w_per_k[i] + losses[i].convection_w_per_k + losses[i].radiation_w_per_k) * dtemp[i];
+                    let mut kd = sink_w_per_k[i] * dtemp[i];
                     for &(l, j) in &sys.adjacency[sys.adjacency_start[i]..sys.adjacency_start[i + 1]] {
                         kd += link_w_per_k[l as usize] * (dtemp[i] - dtemp[j as usize]);
                     }
