@@ -544,6 +544,9 @@ fn split_heat(mut scene: Scene, path: &str) -> Result<HeatScene, Error> {
 /// Dwell of the short run whose difference from the full explicit bench
 /// scene (1 s dwell) times the step loop alone [s].
 const SHORT_DWELL_S: f64 = 0.25;
+/// Runs of each of the two scenes whose difference gives the step loop's
+/// rate, the fastest of each kept (besides the timed full run).
+const LOOP_REPEATS: usize = 5;
 
 /// [`heat_scene`] with one `[heat]` key set to `value`.
 fn heat_scene_with(path: &str, key: &str, value: f64) -> Result<HeatScene, Error> {
@@ -655,17 +658,25 @@ fn run_heat_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
                 // network's build, the gas-gap quadrature and the reading of
                 // the inputs, which both runs share.
                 let short = heat_scene_with(HEAT_EXPLICIT_SCENE, "dwell_time_s", SHORT_DWELL_S)?;
-                // The fastest of three short runs, as the parent keeps the
-                // fastest of three children for the full one: the step loop's
-                // rate is a difference of the two.
+                // The step loop's rate is a difference of two run times, so
+                // the noise of either enters it magnified: the child runs
+                // the short and the full scene alternately, LOOP_REPEATS
+                // times each after the full run above, and keeps the fastest
+                // of each (a slow minute of the host then slows both alike).
+                let timed = |hs: &HeatScene| -> Result<(f64, crate::pipeline::Report), Error> {
+                    let mut io = crate::pipeline::StageIo::new("heat", &inputs, hs.heat.stage.outputs(), &progress).with_store(&bench_store);
+                    let t0 = std::time::Instant::now();
+                    let r = hs.heat.config.run(&mut io).map_err(usage)?;
+                    Ok((t0.elapsed().as_secs_f64(), r))
+                };
                 let mut short_s = f64::INFINITY;
                 let mut rs = Default::default();
-                for _ in 0..3 {
-                    let mut io = crate::pipeline::StageIo::new("heat", &inputs, short.heat.stage.outputs(), &progress).with_store(&bench_store);
-                    let t0 = std::time::Instant::now();
-                    rs = short.heat.config.run(&mut io).map_err(usage)?;
-                    short_s = short_s.min(t0.elapsed().as_secs_f64());
+                for _ in 0..LOOP_REPEATS {
+                    let (s, r) = timed(&short)?;
+                    (short_s, rs) = (short_s.min(s), r);
+                    m.seconds = m.seconds.min(timed(&hs)?.0);
                 }
+                m.extra.insert("stage_seconds".into(), m.seconds);
                 let short_work = report_f64(&rs, "steps") * report_f64(&rs, "links");
                 m.extra.insert("short_dwell_s".into(), SHORT_DWELL_S);
                 m.extra.insert("short_dwell_contact_updates".into(), short_work);
@@ -1343,7 +1354,7 @@ const HEAT_OPTIMISATIONS: &str = "
 7. **Fewer divisions in the inversion; the network built in parallel** (`thermal::phase::ramp`, `ThermalSystem::build`, `losses::exposed_areas_m2`). The melting and crystallisation curves divided (T − a)/(b − a) and clamped it at every residual; outside (a, b) the clamped value is exactly 0 or 1 and is now returned without the division (unit test: same bits at and one ulp beside both ends, at ±∞ and NaN). Most of a bed is away from both ranges at every step. The gas-gap quadrature of every link and floor link and the exposed-area rays (each a function of the bed alone) now run in parallel, collected in their serial order. Predicted: a few per cent of the step loop, and the fixed cost of the stage (0.33 s at 2 threads, about a third of it) nearly halved at 2 threads. Measured (same procedure): the 0.25 s-dwell run, mostly that fixed cost, 0.328 → 0.226 s at 2 threads; the whole stage 0.665 → 0.596 s.
 8. **Packed link ends** (`thermal::integrate::Runner::link_ends`). The link pass read each whole 32-byte `Link` for its two indices; it now reads them from a `Vec<[u32; 2]>`, 8 bytes a link (+38 bytes/particle at 4.8 links per particle). Predicted: the pass streams a quarter of the bytes for the indices; the gain is the share of memory traffic in the pass. Measured (same procedure, 6 runs): step loop 2.77e7 → 3.32e7 at 1 thread, 3.84e7 → 4.63e7 at 2. These two binaries carried temporary timers around the passes (the binaries of items 6 and 7 did not). Without the timers the same code runs the loop about 18 % slower, a code-generation effect (inlining or code placement) that was reproduced twice and not understood, and is not exploited: the committed code has no timers. Items 6–8 together, clean binaries (87f2227 against the final one, 8 interleaved runs): step loop 2.22e7 → 2.77e7 at 1 thread, 3.23e7 → 3.86e7 at 2; whole stage 1.08 → 0.91 s and 0.80 → 0.60 s. Artifacts unchanged: the default, explicit and implicit bench scenes hash-identical at 1 and 2 threads against 87f2227, and the stage fingerprints pass.
 9. **Memory: no whole pair list for the network; per-particle tables built by columns** (`geometry::for_each_pair`, `thermal::system::near_pairs`, `stages::heat::peak_batch`). A heaptrack of the `memory_heat_tiled` child (8000 particles) put the heap's peak in the network's build: the shared `ContactPairs` list of every pair within the largest gas cutoff (40 bytes a pair, grown by doubling, 5.2 MiB) and its filtered copy (1.6 MiB). The network now takes the pairs from the same cell search (`for_each_pair`, which `ContactPairs::build` also uses) and keeps only (slot, slot, distance) of those within each pair's own cutoff. Behind it the next peak was the end of the stage: `peak_temperature` (and, with mechanics, `particle_positions` and `necks`) went through `table::from_rows`, a JSON map per row, 630 bytes per particle; they are now built column by column. Predicted: the heap's peak from the build's 6.8 MiB to the run's arrays. Measured (heaptrack peak heap, old and new binaries on one store): 9.15 → 7.46 MiB at 8000 particles, 3.09 → 3.09 MiB at 2000 (there the peak is elsewhere), so the heap's slope 1010 → 728 bytes per added particle. Artifacts unchanged (the three scenes hash-identical at 1 and 2 threads).
-10. **Memory: the heap counted, and four per-particle arrays fewer** (`pbfsim::heap`, `thermal::integrate::Runner::run`). A child's peak RSS scattered by a few hundred kB, so two runs of the tiled slope gave 222 and 465 bytes/particle of state, and heaptrack's whole-process peak mixed the stage with the inputs it was handed. The binary's allocator is now a counting wrapper of the system allocator (on in benchmark children only), and each case reports the peak live heap of its work over the heap live when the work began: exact, and the same to the byte from run to run at 1 thread. Probes of the live heap through the stage (a temporary build) put the 8000-particle run's peak during the step loop, per added particle: bed 36 bytes, network 270 (links 153, two-sided adjacency 77, per-particle floor, exposed-area, mass and adjacency-start arrays 40), initial states 16, the runner's per-link arrays 153 (incl. the packed link ends, 38), its per-particle arrays 104, and about 45 bytes of the frame being encoded. Four per-particle arrays were redundant: the 32-byte loss rates per particle (recomputed, with the same function of the same area and temperature, in the serial ledger pass, for exposed particles only: the others contribute ±0, which leaves the ledger's sums bit for bit unchanged), the runner's copy of the initial states (`run_resumable` takes them by value, 16 bytes), the implicit scheme's scratch in explicit runs (8 bytes) and the stage's copy of the particle ids (4 bytes); the implicit scheme keeps one floor-and-loss conductance per particle instead of the rates. Predicted: −60 bytes/particle. Measured (`work_peak_heap_bytes` of the `memory_heat` and `memory_heat_tiled` children, the same counter built into the old code): heap slope 693 → 635 bytes per added particle (−58). The packed link ends, 8 bytes a link, now count in the neighbour structure, which they are (they were part of the state before). Artifacts unchanged (the default, explicit and implicit scenes hash-identical at 1 and 2 threads).
+10. **Memory: the heap counted, and four per-particle arrays fewer** (`pbfsim::heap`, `thermal::integrate::Runner::run`). A child's peak RSS scattered by a few hundred kB, so two runs of the tiled slope gave 222 and 465 bytes/particle of state, and heaptrack's whole-process peak mixed the stage with the inputs it was handed. The binary's allocator is now a counting wrapper of the system allocator (on in benchmark children only), and each case reports the peak live heap of its work over the heap live when the work began: exact, and the same to the byte from run to run at 1 thread. Probes of the live heap through the stage (a temporary build) put the 8000-particle run's peak during the step loop, per added particle: bed 36 bytes, network 270 (links 153, two-sided adjacency 77, per-particle floor, exposed-area, mass and adjacency-start arrays 40), initial states 16, the runner's per-link arrays 153 (incl. the packed link ends, 38), its per-particle arrays 104, and about 45 bytes of the frame being encoded. Four per-particle arrays were redundant: the 32-byte loss rates per particle (recomputed, with the same function of the same area and temperature, in the serial ledger pass, for exposed particles only: the others contribute ±0, which leaves the ledger's sums bit for bit unchanged), the runner's copy of the initial states (`run_resumable` takes them by value, 16 bytes), the implicit scheme's scratch in explicit runs (8 bytes) and the stage's copy of the particle ids (4 bytes); the implicit scheme keeps one floor-and-loss conductance per particle instead of the rates. Predicted: −60 bytes/particle. Measured (`work_peak_heap_bytes` of the `memory_heat` and `memory_heat_tiled` children, the same counter built into the old code): heap slope 693 → 633 bytes per added particle (−60), the same to the byte in repeated runs. The packed link ends, 8 bytes a link, now count in the neighbour structure, which they are (they were part of the state before). Artifacts unchanged (the default, explicit and implicit scenes hash-identical at 1 and 2 threads).
 
 Tried and not kept: packed temperatures for the neighbour gathers (no measurable change); each link's H computed at both of its ends in the particle pass instead of a separate link pass (one pass and one join fewer per step, but the loop ran 40 % slower at 1 thread); smaller parallel tasks (128 particles, 512 links; no change).
 ";
@@ -1489,11 +1500,13 @@ fn heat_csv(rows: &[Measurement]) -> String {
 fn heat_summary(rows: &[Measurement]) -> String {
     let by = |label: &str, threads: usize| rows.iter().find(|m| m.case.label == label && m.case.threads == threads);
     let x = |m: Option<&Measurement>, k: &str| m.and_then(|m| m.extra.get(k).copied()).unwrap_or(f64::NAN);
-    let mut md = String::from("\n");
+    // The heat targets are rates, not ratios to a peer in the same run: they
+    // hold on the machine that measured them.
+    let mut md = format!("\nCPU: {}.\n\n", cpu_model());
     for t in [1, 2] {
         if let Some(m) = by("default_scene_explicit", t) {
             md.push_str(&format!(
-                "- Explicit, default scene without sintering and mechanics (`stages/bench/heat_explicit.toml`), {t} thread(s): heat stage {:.2} s, {:.0} steps × {:.0} links = {:.3e} contact updates/s over the whole stage; the step loop alone (the difference from the same scene with a {:.2} s dwell, {:.3} s and {:.4e} updates, which shares the network's build, the gas-gap quadrature and the reading of the inputs) {:.3e} contact updates/s{}.\n",
+                "- Explicit, default scene without sintering and mechanics (`stages/bench/heat_explicit.toml`), {t} thread(s): heat stage {:.2} s, {:.0} steps × {:.0} links = {:.3e} contact updates/s over the whole stage; the step loop alone (the difference from the same scene with a {:.2} s dwell, {:.3} s and {:.4e} updates, which shares the network's build, the gas-gap quadrature and the reading of the inputs; each time the fastest of {} runs of its scene, the two scenes run alternately in one child) {:.3e} contact updates/s{}.\n",
                 m.seconds,
                 x(Some(m), "steps"),
                 x(Some(m), "links"),
@@ -1501,6 +1514,7 @@ fn heat_summary(rows: &[Measurement]) -> String {
                 x(Some(m), "short_dwell_s"),
                 x(Some(m), "short_dwell_seconds"),
                 x(Some(m), "short_dwell_contact_updates"),
+                LOOP_REPEATS + 1,
                 x(Some(m), "step_loop_contact_updates_per_s"),
                 if t == 2 {
                     let (stage, lp) = (m.rate(), x(Some(m), "step_loop_contact_updates_per_s"));
