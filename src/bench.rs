@@ -509,6 +509,17 @@ the two runs the same problem from the same state. Its restitution input is the 
 pbfsim's exactly fitted one. Remaining model differences: pbfsim's twisting torque (LIGGGHTS has none), the spring rotation \
 and the torque arm.
 
+Why the target is missed (temporary timers around the passes of `dem::system::Simulation::step`, the 40 000-step \
+comparison run, AMD EPYC family 26, session 16): at 1 thread 19.1 s = pair kernel 10.5 s + force gather and second \
+half-kick 5.6 s + first half-kick and drift 1.7 s + neighbour-list rebuilds 1.3 s; at 2 threads 13.8 s = 6.9 + 4.3 + 1.6 + 0.9 s, \
+so 2 threads speed the pair kernel up 1.5×, the gather 1.3× and the drift not at all (`perf`: 5 % of the 2-thread samples in \
+`sched_yield`). The per-particle passes stream the whole particle state (about 0.8 MB at 5000 particles), which one core's \
+2 MB L2 holds at 1 thread; at 2 threads rayon hands the 256-particle chunks to whichever thread is free, so the data moves \
+between the cores' caches every pass. One contiguous run of chunks per thread (tried, reverted) was slower still \
+(11.0–13.7 s against 9.4–10.6 s, three interleaved runs each): the dense lower half of the bed holds more contacts than \
+the upper, so the two halves are unequal. Reaching 0.5× LIGGGHTS needs the pair kernel about twice as fast (it is \
+54 % of the 1-thread samples) and passes that keep their particles on one core, neither done.
+
 A settled bed in LIGGGHTS: it has no settling test of its own; a run would have to be cut into chunks (`run 200` in a \
 `label`/`jump` loop) with a `compute ke` and a per-atom speed reduced by `compute reduce max`, checked each chunk by an \
 `if` against the same thresholds as pbfsim's (largest speed and kinetic energy per weight, held for the hold time), or \
