@@ -189,6 +189,10 @@ pub fn cases(quick: bool) -> Vec<Case> {
     out.extend(heat_cases(quick));
     out.extend(cost_cases());
     out.extend(scaling_cases(quick));
+    out.push(case("endtoend", "default_scene", 2, &[]));
+    if !quick {
+        out.push(case("endtoend", "cold_build", 2, &[]));
+    }
     out
 }
 
@@ -323,6 +327,7 @@ pub fn run_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
         "heat" => run_heat_case(c, store),
         "cost" => run_cost_case(c, store),
         "scaling" => run_scaling_case(c, store),
+        "endtoend" => run_endtoend_case(c, store),
         other => Err(usage(format!("unknown benchmark suite `{other}`"))),
     }
 }
@@ -1104,7 +1109,7 @@ struct TracerCost {
 /// Child runs per case, the fastest kept: short cases are noisy on a shared
 /// virtual machine (the miepython script also keeps the best of 3).
 fn repeats(suite: &str) -> usize {
-    if suite == "pack" || suite == "scaling" { 1 } else { 3 }
+    if suite == "pack" || suite == "scaling" || suite == "endtoend" { 1 } else { 3 }
 }
 
 /// The parent side: every case in a child process, then the tables.
@@ -1219,6 +1224,12 @@ fn write_report(opts: &BenchOptions, report: &Report<'_>, merge: bool) -> Result
         if suite == "scaling" {
             md.push_str("\n## scaling\n\nTable: `results/bench/scaling.csv`.\n");
             md.push_str(&scaling_summary(rows, &opts.out)?);
+            continue;
+        }
+        if suite == "endtoend" {
+            std::fs::write(opts.out.join("endtoend.csv"), csv(rows, &rows[0])).map_err(usage)?;
+            md.push_str("\n## endtoend\n\nTable: `results/bench/endtoend.csv`.\n");
+            md.push_str(&endtoend_summary(rows));
             continue;
         }
         let baseline = &rows[0];
@@ -1892,6 +1903,125 @@ fn run_scaling_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
     let _ = std::fs::remove_dir_all(&dir);
     extra.insert("particles".into(), n);
     Ok(Measurement { case: c.clone(), work: n, work_unit: "particles".into(), seconds, peak_rss_bytes: peak_rss_bytes(), extra })
+}
+
+/// Issue 14 §5's target for `make run` cold on 2 cores, the build excluded [s].
+const COLD_RUN_TARGET_S: f64 = 300.0;
+
+/// The end-to-end suite (issue 14 §5), in the child.
+/// - `default_scene`: the default scene as `make run` runs it
+///   (`stages/example.toml`, every stage through the pipeline), cold in a
+///   fresh store, then warm on the same store (every stage a cache hit).
+/// - `cold_build`: `cargo build --release --locked --timings` of this
+///   repository (the current directory) into a fresh target directory; the
+///   compile time of each crate from cargo's timing report.
+fn run_endtoend_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
+    let dir = store.join(format!("endtoend_{}", c.label));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(usage)?;
+    let result = match c.label.as_str() {
+        "default_scene" => endtoend_scene(c, &dir),
+        "cold_build" => endtoend_build(c, &dir),
+        other => Err(usage(format!("unknown endtoend case `{other}`"))),
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+fn endtoend_scene(c: &Case, dir: &Path) -> Result<Measurement, Error> {
+    let scene = Scene::load(Path::new(DEFAULT_SCENE), &crate::stages::registry())?;
+    let st = Store::open(&dir.join("store"));
+    let mut extra = BTreeMap::new();
+    let mut failed = None;
+    let mut m = time(c.clone(), "scene runs", || match run_scene(&scene, &st, Mode::Run, &Progress::hidden()) {
+        Ok(_) => (1.0, BTreeMap::new()),
+        Err(e) => {
+            failed = Some(e);
+            (f64::NAN, BTreeMap::new())
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    let t0 = std::time::Instant::now();
+    let warm = run_scene(&scene, &st, Mode::Run, &Progress::hidden())?;
+    extra.insert("warm_s".to_string(), t0.elapsed().as_secs_f64());
+    extra.insert("warm_hits".to_string(), warm.iter().filter(|o| o.status == crate::pipeline::runner::Status::Hit).count() as f64);
+    extra.insert("stages".to_string(), warm.len() as f64);
+    m.extra.extend(extra);
+    Ok(m)
+}
+
+fn endtoend_build(c: &Case, dir: &Path) -> Result<Measurement, Error> {
+    if !Path::new("Cargo.toml").is_file() {
+        return Err(usage("the cold_build case runs in the repository root (no Cargo.toml in the current directory)"));
+    }
+    let target = dir.join("target");
+    let mut status = None;
+    let mut m = time(c.clone(), "builds", || {
+        status = Some(
+            std::process::Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+                .args(["build", "--release", "--locked", "--timings", "--quiet"])
+                .env("CARGO_TARGET_DIR", &target)
+                .status(),
+        );
+        (1.0, BTreeMap::new())
+    });
+    match status.unwrap_or_else(|| Err(std::io::Error::other("not run"))) {
+        Ok(s) if s.success() => {}
+        Ok(s) => return Err(usage(format!("cargo build failed ({s})"))),
+        Err(e) => return Err(usage(format!("cargo could not be run: {e}"))),
+    }
+    // cargo's timing report holds `const UNIT_DATA = [...]`, one object per
+    // compiled unit with its crate `name` and `duration` [s]; a crate's units
+    // (build script, its run, the library) are summed.
+    let html = std::fs::read_to_string(target.join("cargo-timings").join("cargo-timing.html")).unwrap_or_default();
+    let units = html
+        .split_once("const UNIT_DATA = ")
+        .and_then(|(_, rest)| rest.split_once(";\n"))
+        .and_then(|(json, _)| serde_json::from_str::<Vec<serde_json::Value>>(json).ok())
+        .unwrap_or_default();
+    let mut per_crate: BTreeMap<String, f64> = BTreeMap::new();
+    for u in &units {
+        if let (Some(name), Some(d)) = (u.get("name").and_then(|v| v.as_str()), u.get("duration").and_then(serde_json::Value::as_f64)) {
+            *per_crate.entry(name.to_string()).or_default() += d;
+        }
+    }
+    m.extra.insert("units".into(), units.len() as f64);
+    for (name, d) in per_crate {
+        m.extra.insert(format!("crate:{name}"), d);
+    }
+    Ok(m)
+}
+
+/// The end-to-end section: the default scene cold and warm against the
+/// target, and the cold build with its slowest crates.
+fn endtoend_summary(rows: &[Measurement]) -> String {
+    let by = |label: &str| rows.iter().find(|m| m.case.label == label);
+    let mut md = format!("\nCPU: {}; 2 threads.\n\n", cpu_model());
+    if let Some(m) = by("default_scene") {
+        let x = |k: &str| m.extra.get(k).copied().unwrap_or(f64::NAN);
+        md.push_str(&format!(
+            "- The default scene (`stages/example.toml`, every stage, as `make run` runs it without the build): cold, in a fresh store, {:.1} s (target ≤ {COLD_RUN_TARGET_S:.0} s: {}); warm, again on the same store, {:.2} s ({:.0} of {:.0} stages cache hits). Per stage cold: the `scaling` section's 2000-particle row is the same scene with 20 000 rays per position.\n",
+            m.seconds,
+            if m.seconds <= COLD_RUN_TARGET_S { "met" } else { "missed" },
+            x("warm_s"),
+            x("warm_hits"),
+            x("stages"),
+        ));
+    }
+    if let Some(m) = by("cold_build") {
+        let mut crates: Vec<(&str, f64)> = m.extra.iter().filter_map(|(k, &v)| k.strip_prefix("crate:").map(|n| (n, v))).collect();
+        crates.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
+        let top: Vec<String> = crates.iter().take(8).map(|(n, d)| format!("{n} {d:.0} s")).collect();
+        md.push_str(&format!(
+            "- Cold build (`cargo build --release --locked` into an empty target directory, the registry already downloaded): {:.0} s wall ({:.1} min); the crates that take longest to compile (cargo `--timings`, seconds of each crate's units, which overlap on the 2 cores): {}.\n",
+            m.seconds,
+            m.seconds / 60.0,
+            if top.is_empty() { "not read (no timing report)".to_string() } else { top.join(", ") }
+        ));
+    }
+    md
 }
 
 /// Report entries of each stage recorded beside its time in the scaling
