@@ -1227,8 +1227,8 @@ fn write_report(opts: &BenchOptions, report: &Report<'_>, merge: bool) -> Result
             continue;
         }
         if suite == "endtoend" {
-            std::fs::write(opts.out.join("endtoend.csv"), csv(rows, &rows[0])).map_err(usage)?;
-            md.push_str("\n## endtoend\n\nTable: `results/bench/endtoend.csv`.\n");
+            write_endtoend_csv(rows, &opts.out)?;
+            md.push_str("\n## endtoend\n\nTables: `results/bench/endtoend.csv`, `results/bench/endtoend_build_crates.csv`.\n");
             md.push_str(&endtoend_summary(rows));
             continue;
         }
@@ -1931,7 +1931,6 @@ fn run_endtoend_case(c: &Case, store: &Path) -> Result<Measurement, Error> {
 fn endtoend_scene(c: &Case, dir: &Path) -> Result<Measurement, Error> {
     let scene = Scene::load(Path::new(DEFAULT_SCENE), &crate::stages::registry())?;
     let st = Store::open(&dir.join("store"));
-    let mut extra = BTreeMap::new();
     let mut failed = None;
     let mut m = time(c.clone(), "scene runs", || match run_scene(&scene, &st, Mode::Run, &Progress::hidden()) {
         Ok(_) => (1.0, BTreeMap::new()),
@@ -1945,10 +1944,9 @@ fn endtoend_scene(c: &Case, dir: &Path) -> Result<Measurement, Error> {
     }
     let t0 = std::time::Instant::now();
     let warm = run_scene(&scene, &st, Mode::Run, &Progress::hidden())?;
-    extra.insert("warm_s".to_string(), t0.elapsed().as_secs_f64());
-    extra.insert("warm_hits".to_string(), warm.iter().filter(|o| o.status == crate::pipeline::runner::Status::Hit).count() as f64);
-    extra.insert("stages".to_string(), warm.len() as f64);
-    m.extra.extend(extra);
+    m.extra.insert("warm_s".into(), t0.elapsed().as_secs_f64());
+    m.extra.insert("warm_hits".into(), warm.iter().filter(|o| o.status == crate::pipeline::runner::Status::Hit).count() as f64);
+    m.extra.insert("stages".into(), warm.len() as f64);
     Ok(m)
 }
 
@@ -1994,6 +1992,32 @@ fn endtoend_build(c: &Case, dir: &Path) -> Result<Measurement, Error> {
     Ok(m)
 }
 
+/// The crates of the cold build and their compile times [s], slowest first.
+fn build_crates(m: &Measurement) -> Vec<(&str, f64)> {
+    let mut crates: Vec<(&str, f64)> = m.extra.iter().filter_map(|(k, &v)| k.strip_prefix("crate:").map(|n| (n, v))).collect();
+    crates.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
+    crates
+}
+
+/// The end-to-end tables: one row per case (the two cases do different
+/// work, so no ratio between them), and the cold build's crates.
+fn write_endtoend_csv(rows: &[Measurement], out: &Path) -> Result<(), Error> {
+    let mut csv = String::from("label,threads,seconds,warm_seconds,peak_rss_mib\n");
+    for m in rows {
+        let warm = m.extra.get("warm_s").map_or(String::new(), |w| format!("{w:.4}"));
+        csv.push_str(&format!("{},{},{:.4},{warm},{:.1}\n", m.case.label, m.case.threads, m.seconds, m.peak_rss_bytes as f64 / 1048576.0));
+    }
+    std::fs::write(out.join("endtoend.csv"), csv).map_err(usage)?;
+    if let Some(m) = rows.iter().find(|m| m.case.label == "cold_build") {
+        let mut csv = String::from("crate,compile_seconds\n");
+        for (name, d) in build_crates(m) {
+            csv.push_str(&format!("{name},{d:.2}\n"));
+        }
+        std::fs::write(out.join("endtoend_build_crates.csv"), csv).map_err(usage)?;
+    }
+    Ok(())
+}
+
 /// The end-to-end section: the default scene cold and warm against the
 /// target, and the cold build with its slowest crates.
 fn endtoend_summary(rows: &[Measurement]) -> String {
@@ -2011,9 +2035,8 @@ fn endtoend_summary(rows: &[Measurement]) -> String {
         ));
     }
     if let Some(m) = by("cold_build") {
-        let mut crates: Vec<(&str, f64)> = m.extra.iter().filter_map(|(k, &v)| k.strip_prefix("crate:").map(|n| (n, v))).collect();
-        crates.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
-        let top: Vec<String> = crates.iter().take(8).map(|(n, d)| format!("{n} {d:.0} s")).collect();
+        let top: Vec<String> = build_crates(m)
+            .iter().take(8).map(|(n, d)| format!("{n} {d:.0} s")).collect();
         md.push_str(&format!(
             "- Cold build (`cargo build --release --locked` into an empty target directory, the registry already downloaded): {:.0} s wall ({:.1} min); the crates that take longest to compile (cargo `--timings`, seconds of each crate's units, which overlap on the 2 cores): {}.\n",
             m.seconds,
